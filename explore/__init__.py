@@ -1,0 +1,33 @@
+"""palpate's method: find hard objects hidden in soft material by touch, and map their shape.
+
+The contract (`Touch`, `Rig`, `Workspace`) lives in `explore.rig`; everything else builds on it.
+"""
+
+from explore.errors import (
+    ConfigurationError,
+    DataError,
+    PalpateError,
+    RigError,
+    TruncatedRecordError,
+    WorkspaceError,
+)
+from explore.rig import Grid, GroundTruth, GroundTruthSource, Rig, RigBase, Touch, Workspace
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConfigurationError",
+    "DataError",
+    "Grid",
+    "GroundTruth",
+    "GroundTruthSource",
+    "PalpateError",
+    "Rig",
+    "RigBase",
+    "RigError",
+    "Touch",
+    "TruncatedRecordError",
+    "Workspace",
+    "WorkspaceError",
+    "__version__",
+]

@@ -1,0 +1,386 @@
+"""The contract between the method and any rig: `Touch`, `Rig`, `Workspace` and their helpers.
+
+A simulated rig and the live CNC rig both implement `Rig`; the method only ever sees `Touch`.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Any, Protocol, Self, runtime_checkable
+
+import numpy as np
+
+from explore.errors import DataError, WorkspaceError
+
+__all__ = [
+    "Grid",
+    "GroundTruth",
+    "GroundTruthSource",
+    "Rig",
+    "RigBase",
+    "Touch",
+    "Workspace",
+]
+
+_GRID_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Grid:
+    """A regular grid of workspace points, mm.
+
+    Rasters over a grid have shape ``(ny, nx)`` and are indexed ``[iy, ix]``; `points` lists the
+    grid points in the same (row-major) order.
+
+    Attributes:
+        xs: Grid x coordinates, mm, increasing.
+        ys: Grid y coordinates, mm, increasing.
+    """
+
+    xs: np.ndarray
+    ys: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("xs", "ys"):
+            values = np.asarray(getattr(self, name), dtype=float)
+            if values.ndim != 1 or values.size == 0 or not np.all(np.isfinite(values)):
+                raise DataError(f"Grid.{name} must be a non-empty 1-D array of finite mm values")
+            if values.size > 1 and np.any(np.diff(values) <= 0):
+                raise DataError(f"Grid.{name} must be strictly increasing")
+            values.flags.writeable = False
+            object.__setattr__(self, name, values)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Raster shape ``(ny, nx)``."""
+        return (self.ys.size, self.xs.size)
+
+    @property
+    def size(self) -> int:
+        """Number of grid points."""
+        return self.xs.size * self.ys.size
+
+    def points(self) -> np.ndarray:
+        """Return all grid points as an ``(ny * nx, 2)`` array of (x, y) mm, row-major."""
+        gx, gy = np.meshgrid(self.xs, self.ys)
+        return np.column_stack([gx.ravel(), gy.ravel()])
+
+    def index_of(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(iy, ix)`` of the grid cell nearest to each (x, y) point, clipped to the grid.
+
+        Assumes uniform spacing along each axis.
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        ix = _nearest_index(self.xs, points[:, 0])
+        iy = _nearest_index(self.ys, points[:, 1])
+        return iy, ix
+
+
+def _nearest_index(axis: np.ndarray, values: np.ndarray) -> np.ndarray:
+    if axis.size == 1:
+        return np.zeros(values.shape, dtype=np.intp)
+    step = (axis[-1] - axis[0]) / (axis.size - 1)
+    index = np.rint((values - axis[0]) / step).astype(np.intp)
+    return np.clip(index, 0, axis.size - 1)
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """The rectangle where presses may go, in the workspace frame (mm).
+
+    The default is the paper's plate: 300 mm along x (34 holes) by 90.4 mm along y (10 holes).
+
+    Attributes:
+        x_min: Lower x bound, mm.
+        x_max: Upper x bound, mm.
+        y_min: Lower y bound, mm.
+        y_max: Upper y bound, mm.
+    """
+
+    x_min: float = 0.0
+    x_max: float = 300.0
+    y_min: float = 0.0
+    y_max: float = 90.4
+
+    def __post_init__(self) -> None:
+        bounds = (self.x_min, self.x_max, self.y_min, self.y_max)
+        if not all(math.isfinite(b) for b in bounds):
+            raise WorkspaceError(f"workspace bounds must be finite, got {bounds}")
+        if not (self.x_max > self.x_min and self.y_max > self.y_min):
+            raise WorkspaceError(f"workspace must have x_max > x_min and y_max > y_min: {bounds}")
+
+    @property
+    def width(self) -> float:
+        """Extent along x, mm."""
+        return self.x_max - self.x_min
+
+    @property
+    def height(self) -> float:
+        """Extent along y, mm."""
+        return self.y_max - self.y_min
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower corner (x_min, y_min), mm."""
+        return np.array([self.x_min, self.y_min])
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper corner (x_max, y_max), mm."""
+        return np.array([self.x_max, self.y_max])
+
+    def contains(self, x: float, y: float) -> bool:
+        """Return whether (x, y) mm lies in the workspace (boundary included)."""
+        tol = _GRID_TOLERANCE
+        return bool(
+            math.isfinite(x)
+            and math.isfinite(y)
+            and self.x_min - tol <= x <= self.x_max + tol
+            and self.y_min - tol <= y <= self.y_max + tol
+        )
+
+    def check(self, x: float, y: float) -> None:
+        """Raise `WorkspaceError` unless (x, y) mm lies in the workspace."""
+        if not self.contains(x, y):
+            raise WorkspaceError(
+                f"press at ({x:.3f}, {y:.3f}) mm is outside the workspace "
+                f"x in [{self.x_min:g}, {self.x_max:g}], y in [{self.y_min:g}, {self.y_max:g}] mm"
+            )
+
+    def grid(self, step_mm: float) -> Grid:
+        """Return the grid of spacing ``step_mm`` anchored at the lower corner.
+
+        The grid holds every multiple of the step that fits in the workspace: 2.5 mm gives
+        121 x 37 points on the default plate and 0.5 mm gives 601 x 181.
+        """
+        if not (math.isfinite(step_mm) and step_mm > 0):
+            raise WorkspaceError(f"grid step must be a positive number of mm, got {step_mm!r}")
+        nx = math.floor(self.width / step_mm + _GRID_TOLERANCE) + 1
+        ny = math.floor(self.height / step_mm + _GRID_TOLERANCE) + 1
+        return Grid(self.x_min + step_mm * np.arange(nx), self.y_min + step_mm * np.arange(ny))
+
+    def to_unit(self, points: np.ndarray) -> np.ndarray:
+        """Scale (x, y) mm points to the unit square, ``(n, 2) -> (n, 2)``."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        return (points - self.lower) / (self.upper - self.lower)
+
+    def from_unit(self, unit: np.ndarray) -> np.ndarray:
+        """Scale unit-square points back to workspace mm, ``(n, 2) -> (n, 2)``."""
+        unit = np.asarray(unit, dtype=float).reshape(-1, 2)
+        return self.lower + unit * (self.upper - self.lower)
+
+    def check_points(self, points: np.ndarray, what: str = "points") -> np.ndarray:
+        """Return ``points`` as an ``(n, 2)`` float array, or raise if any lies outside."""
+        points = np.asarray(points, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 2:
+            raise DataError(f"{what} must be an (n, 2) array of (x, y) mm, got {points.shape}")
+        for x, y in points:
+            self.check(float(x), float(y))
+        return points
+
+
+@dataclass(frozen=True, eq=False)
+class Touch:
+    """One press: the depth image the sensor reported, and how its pixels sit in the workspace.
+
+    Image axes: row v, column u, pixel (0, 0) top-left. At ``rotation_deg = 0`` the image is a view
+    from above with column u growing along +x and row v growing along -y; a positive rotation turns
+    the image axes counter-clockwise against the workspace axes. The image centre
+    ``((W - 1) / 2, (H - 1) / 2)`` is the sensor axis, at (x, y).
+
+    Attributes:
+        x: Sensor axis x in the workspace, mm.
+        y: Sensor axis y in the workspace, mm.
+        depth: ``(H, W)`` float32 depth image the sensor reports, mm.
+        reference: ``(H, W)`` float32 depth image of the same sensor undeformed, mm.
+        mm_per_px: Image scale in the workspace plane, mm per pixel.
+        valid: ``(H, W)`` bool, the pixels that see the gel.
+        press_depth: How far below the foam surface the press went, mm.
+        rotation_deg: Image axes against workspace axes, degrees counter-clockwise.
+        meta: Rig-specific extras (timings, machine position, frame timestamps).
+    """
+
+    x: float
+    y: float
+    depth: np.ndarray
+    reference: np.ndarray
+    mm_per_px: float
+    valid: np.ndarray
+    press_depth: float
+    rotation_deg: float = 0.0
+    meta: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y", "mm_per_px", "press_depth", "rotation_deg"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+                raise DataError(f"Touch.{name} must be a number, got {type(value).__name__}")
+            if not math.isfinite(value):
+                raise DataError(f"Touch.{name} must be finite, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if self.mm_per_px <= 0:
+            raise DataError(f"Touch.mm_per_px must be positive, got {self.mm_per_px!r}")
+        depth = _image(self.depth, "depth")
+        reference = _image(self.reference, "reference")
+        if reference.shape != depth.shape:
+            raise DataError(
+                f"Touch.reference has shape {reference.shape} but Touch.depth has {depth.shape}"
+            )
+        valid = np.asarray(self.valid)
+        if valid.dtype != np.bool_:
+            raise DataError(f"Touch.valid must be a bool array, got dtype {valid.dtype}")
+        if valid.shape != depth.shape:
+            raise DataError(
+                f"Touch.valid has shape {valid.shape} but Touch.depth has {depth.shape}"
+            )
+        object.__setattr__(self, "depth", depth)
+        object.__setattr__(self, "reference", reference)
+        object.__setattr__(self, "valid", valid)
+        object.__setattr__(self, "meta", dict(self.meta))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Image shape ``(H, W)``."""
+        return self.depth.shape  # type: ignore[return-value]
+
+    def pixels_to_workspace(self, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Map image coordinates (row v, column u; sub-pixel allowed) to workspace (x, y) mm.
+
+        Returns:
+            An ``(n, 2)`` array of (x, y) mm.
+        """
+        h, w = self.shape
+        du = (np.asarray(u, dtype=float).ravel() - (w - 1) / 2.0) * self.mm_per_px
+        dv = (np.asarray(v, dtype=float).ravel() - (h - 1) / 2.0) * self.mm_per_px
+        # Rows grow downwards in the image, which is -y in a view from above.
+        east, north = du, -dv
+        c, s = math.cos(math.radians(self.rotation_deg)), math.sin(math.radians(self.rotation_deg))
+        return np.column_stack([self.x + c * east - s * north, self.y + s * east + c * north])
+
+    def workspace_to_pixels(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Map workspace (x, y) mm points to image coordinates ``(v, u)`` (inverse of the above)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        dx, dy = points[:, 0] - self.x, points[:, 1] - self.y
+        c, s = math.cos(math.radians(self.rotation_deg)), math.sin(math.radians(self.rotation_deg))
+        east, north = c * dx + s * dy, -s * dx + c * dy
+        h, w = self.shape
+        return (h - 1) / 2.0 - north / self.mm_per_px, (w - 1) / 2.0 + east / self.mm_per_px
+
+
+def _image(value: Any, name: str) -> np.ndarray:
+    array = np.asarray(value)
+    if array.ndim != 2 or min(array.shape) == 0:
+        raise DataError(f"Touch.{name} must be a non-empty (H, W) image, got shape {array.shape}")
+    if not np.issubdtype(array.dtype, np.number) or np.issubdtype(array.dtype, np.complexfloating):
+        raise DataError(f"Touch.{name} must hold real numbers in mm, got dtype {array.dtype}")
+    array = np.ascontiguousarray(array, dtype=np.float32)
+    if not np.all(np.isfinite(array)):
+        bad = int(np.count_nonzero(~np.isfinite(array)))
+        raise DataError(f"Touch.{name} has {bad} non-finite pixel(s) (NaN or inf)")
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruth:
+    """Where the hidden objects really are, rastered on a workspace grid.
+
+    Attributes:
+        grid: The grid the rasters live on.
+        beads: ``(ny, nx)`` bool, inside an object's footprint (the strict mask).
+        clusters: ``(ny, nx)`` bool, the region a cluster of objects covers (the headline mask).
+        height: ``(ny, nx)`` float, object surface height above the plate's top surface, mm.
+    """
+
+    grid: Grid
+    beads: np.ndarray
+    clusters: np.ndarray
+    height: np.ndarray
+
+    MASKS = ("clusters", "beads")
+
+    def __post_init__(self) -> None:
+        for name in ("beads", "clusters", "height"):
+            raster = np.asarray(getattr(self, name))
+            if raster.shape != self.grid.shape:
+                raise DataError(
+                    f"GroundTruth.{name} has shape {raster.shape}, the grid {self.grid.shape}"
+                )
+            if name != "height" and raster.dtype != np.bool_:
+                raise DataError(f"GroundTruth.{name} must be bool, got {raster.dtype}")
+            if name == "height":
+                raster = raster.astype(float)
+                if not np.all(np.isfinite(raster)):
+                    raise DataError("GroundTruth.height has non-finite values")
+            object.__setattr__(self, name, raster)
+
+    def mask(self, name: str) -> np.ndarray:
+        """Return the presence mask ``"clusters"`` or ``"beads"``."""
+        if name not in self.MASKS:
+            raise DataError(f"unknown ground-truth mask {name!r}; expected one of {self.MASKS}")
+        return getattr(self, name)
+
+
+@runtime_checkable
+class GroundTruthSource(Protocol):
+    """Anything that can raster the true object layout onto a grid (a rig, a plate file)."""
+
+    def ground_truth(self, grid: Grid) -> GroundTruth:
+        """Return presence and height rasters on ``grid``."""
+        ...
+
+
+@runtime_checkable
+class Rig(Protocol):
+    """A machine (simulated or real) that presses the sensor into the material.
+
+    A rig raises `WorkspaceError` for a press outside `workspace` before anything moves, and is a
+    context manager that calls `close` on exit. Rigs that know where the objects are also
+    implement `GroundTruthSource`.
+    """
+
+    workspace: Workspace
+
+    def press(self, x: float, y: float) -> Touch:
+        """Press the sensor at (x, y) mm and return what it saw."""
+        ...
+
+    def close(self) -> None:
+        """Release the rig (retract, close ports, free the simulator)."""
+        ...
+
+    def __enter__(self) -> Self: ...
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None: ...
+
+
+class RigBase(abc.ABC):
+    """Convenience base class for rigs: context-manager behaviour on top of `close`."""
+
+    workspace: Workspace
+
+    @abc.abstractmethod
+    def press(self, x: float, y: float) -> Touch:
+        """Press the sensor at (x, y) mm and return what it saw."""
+
+    def close(self) -> None:  # noqa: B027 - rigs with nothing to release need not override
+        """Release the rig. The default has nothing to release."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
