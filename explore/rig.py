@@ -338,8 +338,15 @@ class Rig(Protocol):
     """A machine (simulated or real) that presses the sensor into the material.
 
     A rig raises `WorkspaceError` for a press outside `workspace` before anything moves, and is a
-    context manager that calls `close` on exit. Rigs that know where the objects are also
-    implement `GroundTruthSource`.
+    context manager that calls `close` on exit.
+
+    Optional extras, looked up by name (duck-typed) by the episode loop and the run directory:
+
+    - ``ground_truth(grid) -> GroundTruth`` (see `GroundTruthSource`): used for metrics when no
+      ground truth is passed to the episode explicitly;
+    - ``describe() -> Mapping[str, Any]``: a JSON-able description stored in ``run.json``;
+    - ``artifacts() -> Mapping[str, np.ndarray]``: arrays stored once with the run (for example
+      the raw reference frame of a camera), in ``rig.npz``.
     """
 
     workspace: Workspace
