@@ -1,0 +1,422 @@
+"""Binary Gaussian-process classification with a logistic link and the Laplace approximation.
+
+Rasmussen & Williams Algorithms 3.1, 3.2 and 5.1 with a squared-exponential kernel in mm; the
+hyperparameters are fitted by L-BFGS-B on the analytic gradient of the log marginal likelihood.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg, optimize
+from scipy.special import expit, log_expit
+
+from explore.errors import ConfigurationError, DataError
+from explore.rig import Grid
+
+__all__ = ["GPParams", "LaplaceGPC", "Posterior", "probit_average"]
+
+log = logging.getLogger(__name__)
+
+_DEFAULT_CHUNK_BYTES = 32 * 2**20
+
+
+@dataclass(frozen=True)
+class GPParams:
+    """Settings of the classifier an episode uses (see `LaplaceGPC` for their meaning).
+
+    Attributes:
+        theta: Initial (length_mm, amplitude).
+        nu: Jitter on the kernel diagonal.
+        optimize: Fit theta by maximizing the marginal likelihood at every refit.
+        bounds: ((length lo, hi) mm, (amplitude lo, hi)) of the fit.
+    """
+
+    theta: tuple[float, float] = (30.0, 15.0)
+    nu: float = 1e-5
+    optimize: bool = True
+    bounds: tuple[tuple[float, float], tuple[float, float]] = ((5.0, 100.0), (0.5, 20.0))
+
+    def build(self) -> LaplaceGPC:
+        """Return a new, unfitted classifier with these settings."""
+        return LaplaceGPC(self.theta, self.nu, self.optimize, self.bounds)
+
+
+@dataclass(frozen=True, eq=False)
+class Posterior:
+    """The Laplace posterior at one set of hyperparameters.
+
+    Attributes:
+        theta: (length_mm, amplitude) the posterior was computed at.
+        f_hat: ``(n,)`` mode of the latent posterior.
+        a: ``(n,)`` with ``f_hat = K_f a`` (from the last Newton step).
+        sqrt_w: ``(n,)`` square root of the negative log-likelihood Hessian W at the mode.
+        chol: ``(n, n)`` lower Cholesky factor of ``B = I + W^1/2 K_f W^1/2``.
+        residual: ``(n,)`` ``y - sigma(f_hat)``, the weights of the predictive mean.
+        log_marginal_likelihood: Laplace approximation of log p(y | X, theta).
+        iterations: Newton iterations taken.
+        converged: Whether Newton met the tolerance within the iteration limit.
+    """
+
+    theta: tuple[float, float]
+    f_hat: np.ndarray
+    a: np.ndarray
+    sqrt_w: np.ndarray
+    chol: np.ndarray
+    residual: np.ndarray
+    log_marginal_likelihood: float
+    iterations: int
+    converged: bool
+
+
+class LaplaceGPC:
+    """Gaussian-process classifier (logistic link, Laplace approximation) over (x, y) mm points.
+
+    Kernel ``theta2^2 exp(-|d|^2 / (2 theta1^2))`` with ``K_f = K + nu I``. Newton runs from
+    ``f = 0`` (or the previous mode when the training set grew by appending points) for at most
+    ``max_newton`` iterations, stopping when ``max |f_new - f| < newton_tol``.
+
+    Args:
+        theta: Initial (length_mm, amplitude); also the fixed value when ``optimize`` is False.
+        nu: Jitter added to the kernel diagonal.
+        optimize: Fit theta by maximizing the log marginal likelihood (L-BFGS-B on log theta,
+            warm-started from the last fit).
+        bounds: ((length_lo, length_hi) mm, (amplitude_lo, amplitude_hi)) for the fit.
+        max_newton: Newton iteration limit.
+        newton_tol: Newton stopping tolerance on the latent mode.
+        chunk_bytes: Largest kernel block held in memory while predicting, bytes.
+    """
+
+    def __init__(
+        self,
+        theta: tuple[float, float] = (30.0, 15.0),
+        nu: float = 1e-5,
+        optimize: bool = True,
+        bounds: tuple[tuple[float, float], tuple[float, float]] = ((5.0, 100.0), (0.5, 20.0)),
+        max_newton: int = 20,
+        newton_tol: float = 1e-9,
+        chunk_bytes: int = _DEFAULT_CHUNK_BYTES,
+    ) -> None:
+        self._bounds = _check_bounds(bounds)
+        self._theta = _check_theta(theta)
+        if not (math.isfinite(nu) and nu >= 0):
+            raise ConfigurationError(f"nu must be a non-negative number, got {nu!r}")
+        if max_newton < 1:
+            raise ConfigurationError(f"max_newton must be at least 1, got {max_newton!r}")
+        if chunk_bytes < 1024:
+            raise ConfigurationError(f"chunk_bytes must be at least 1024, got {chunk_bytes!r}")
+        self.nu = float(nu)
+        self.optimize = bool(optimize)
+        self.max_newton = int(max_newton)
+        self.newton_tol = float(newton_tol)
+        self.chunk_bytes = int(chunk_bytes)
+        self._X = np.zeros((0, 2))
+        self._y = np.zeros(0)
+        self._posterior: Posterior | None = None
+        self._last_mode: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def theta(self) -> tuple[float, float]:
+        """Current hyperparameters (length_mm, amplitude)."""
+        return self._theta
+
+    @property
+    def bounds(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Bounds of the hyperparameter fit ((length mm), (amplitude))."""
+        return self._bounds
+
+    @property
+    def n(self) -> int:
+        """Number of training points."""
+        return int(self._y.size)
+
+    @property
+    def X(self) -> np.ndarray:
+        """Training points, ``(n, 2)`` mm (read-only view)."""
+        view = self._X.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def y(self) -> np.ndarray:
+        """Training labels in {0, 1}, ``(n,)`` (read-only view)."""
+        view = self._y.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def posterior(self) -> Posterior | None:
+        """The Laplace posterior at `theta`, or None before any data."""
+        return self._posterior
+
+    # ------------------------------------------------------------------ fitting
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> LaplaceGPC:
+        """Fit the classifier to points ``X`` (n, 2) mm with labels ``y`` (n,) in {0, 1}.
+
+        Returns:
+            self.
+        """
+        X, y = _check_data(X, y)
+        warm = self._warm_start(X)
+        self._X, self._y = X, y
+        if y.size == 0:
+            self._posterior, self._last_mode = None, None
+            return self
+        self._last_mode = warm
+        if self.optimize:
+            self._theta = self._fit_theta()
+        self._posterior = self._laplace(self._theta)
+        return self
+
+    def _warm_start(self, X: np.ndarray) -> np.ndarray:
+        """Return the Newton start for ``X``: the old mode where ``X`` extends the old points."""
+        start = np.zeros(X.shape[0])
+        old = self._X.shape[0]
+        mode = self._posterior.f_hat if self._posterior is not None else None
+        if mode is not None and 0 < old <= X.shape[0] and np.array_equal(X[:old], self._X):
+            start[:old] = mode
+        return start
+
+    def _fit_theta(self) -> tuple[float, float]:
+        lo = np.log([self._bounds[0][0], self._bounds[1][0]])
+        hi = np.log([self._bounds[0][1], self._bounds[1][1]])
+        start = np.clip(np.log(self._theta), lo, hi)
+
+        def objective(log_theta: np.ndarray) -> tuple[float, np.ndarray]:
+            value, grad = self._lml_and_gradient(tuple(np.exp(log_theta)))
+            if not np.isfinite(value) or not np.all(np.isfinite(grad)):
+                return 1e25, np.zeros(2)
+            return -value, -grad
+
+        result = optimize.minimize(
+            objective,
+            start,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=list(zip(lo, hi, strict=True)),
+            options={"maxiter": 100, "gtol": 1e-6},
+        )
+        if not np.all(np.isfinite(result.x)):
+            log.warning("hyperparameter fit failed (%s); keeping theta", result.message)
+            return self._theta
+        return (float(np.exp(result.x[0])), float(np.exp(result.x[1])))
+
+    def log_marginal_likelihood(
+        self, theta: tuple[float, float] | None = None, eval_gradient: bool = False
+    ) -> float | tuple[float, np.ndarray]:
+        """Laplace approximation of log p(y | X, theta).
+
+        Args:
+            theta: (length_mm, amplitude); the fitted theta when None.
+            eval_gradient: Also return the gradient with respect to (log length, log amplitude).
+
+        Returns:
+            The log marginal likelihood, and its gradient when ``eval_gradient`` is True.
+        """
+        if self._y.size == 0:
+            raise DataError("log marginal likelihood needs training data; call fit first")
+        theta = self._theta if theta is None else _check_theta(theta)
+        if eval_gradient:
+            return self._lml_and_gradient(theta)
+        if theta == self._theta and self._posterior is not None:
+            return self._posterior.log_marginal_likelihood
+        return self._laplace(theta, remember=False).log_marginal_likelihood
+
+    # ------------------------------------------------------------------ Laplace
+
+    def kernel(self, A: np.ndarray, B: np.ndarray, theta: tuple[float, float]) -> np.ndarray:
+        """Squared-exponential kernel block ``(len(A), len(B))`` between (x, y) mm points."""
+        length, amplitude = theta
+        sq = _sqdist(A, B)
+        return amplitude**2 * np.exp(sq * (-0.5 / length**2))
+
+    def _laplace(self, theta: tuple[float, float], remember: bool = True) -> Posterior:
+        """Find the posterior mode at ``theta`` by Newton's method (R&W Algorithm 3.1)."""
+        K = self.kernel(self._X, self._X, theta)
+        K[np.diag_indices_from(K)] += self.nu
+        y = self._y
+        f = self._last_mode if self._last_mode is not None else np.zeros(y.size)
+        converged, iterations = False, 0
+        for iterations in range(1, self.max_newton + 1):  # noqa: B007 - used after the loop
+            pi = expit(f)
+            w = pi * (1.0 - pi)
+            sqrt_w = np.sqrt(w)
+            chol = _chol_b(K, sqrt_w)
+            b = w * f + (y - pi)
+            a = b - sqrt_w * linalg.cho_solve((chol, True), sqrt_w * (K @ b))
+            f_new = K @ a
+            step = float(np.max(np.abs(f_new - f)))
+            f = f_new
+            if step < self.newton_tol:
+                converged = True
+                break
+        if not converged:
+            log.debug("Newton stopped after %d iterations at theta=%s", iterations, theta)
+        pi = expit(f)
+        sqrt_w = np.sqrt(pi * (1.0 - pi))
+        chol = _chol_b(K, sqrt_w)
+        lml = (
+            -0.5 * float(a @ f)
+            + float(np.sum(log_expit(np.where(y > 0, f, -f))))
+            - float(np.sum(np.log(np.diag(chol))))
+        )
+        if remember:
+            self._last_mode = f
+        return Posterior(theta, f, a, sqrt_w, chol, y - pi, lml, iterations, converged)
+
+    def _lml_and_gradient(self, theta: tuple[float, float]) -> tuple[float, np.ndarray]:
+        """Log marginal likelihood and its gradient in log theta (R&W Algorithm 5.1)."""
+        post = self._laplace(theta)
+        length, _ = theta
+        K_rbf = self.kernel(self._X, self._X, theta)
+        K = K_rbf.copy()
+        K[np.diag_indices_from(K)] += self.nu
+        sqrt_w, chol = post.sqrt_w, post.chol
+        half = linalg.solve_triangular(chol, np.diag(sqrt_w), lower=True)
+        R = half.T @ half
+        C = linalg.solve_triangular(chol, sqrt_w[:, None] * K, lower=True)
+        pi = expit(post.f_hat)
+        # d log q / d f_hat = -1/2 diag((K^-1 + W)^-1) dW/df; R&W print eq. 5.23 with the third
+        # derivative of log p in place of dW/df = -(that derivative), which flips the sign.
+        dw_df = pi * (1.0 - pi) * (1.0 - 2.0 * pi)
+        s2 = -0.5 * (np.diag(K) - np.einsum("ij,ij->j", C, C)) * dw_df
+        dlogp = self._y - pi
+        derivatives = (
+            K_rbf * (_sqdist(self._X, self._X) / length**2),  # d K / d log length
+            2.0 * K_rbf,  # d K / d log amplitude
+        )
+        grad = np.empty(2)
+        for j, dK in enumerate(derivatives):
+            s1 = 0.5 * float(post.a @ dK @ post.a) - 0.5 * float(np.einsum("ij,ij->", R, dK))
+            b = dK @ dlogp
+            s3 = b - K @ (R @ b)
+            grad[j] = s1 + float(s2 @ s3)
+        return post.log_marginal_likelihood, grad
+
+    # ------------------------------------------------------------------ prediction
+
+    def latent(self, Xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predictive latent mean and variance at points ``Xs`` (m, 2) mm.
+
+        Returns:
+            ``(mu, Sigma)``, each ``(m,)``; with no data, the prior ``(0, theta2^2)``.
+        """
+        Xs = _check_points(Xs, "prediction points")
+        mean, var = np.empty(Xs.shape[0]), np.empty(Xs.shape[0])
+        for rows in self._chunks(Xs.shape[0]):
+            mean[rows], var[rows] = self._latent_block(self.kernel(self._X, Xs[rows], self._theta))
+        return mean, var
+
+    def latent_grid(self, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+        """Predictive latent mean and variance over a grid, each ``(ny, nx)``.
+
+        Same values as `latent` on ``grid.points()``, faster: the kernel separates along x and y,
+        so each block is an outer product and needs no exponentials of its own.
+        """
+        length, amplitude = self._theta
+        ex = np.exp(-0.5 * ((self._X[:, 0:1] - grid.xs[None, :]) / length) ** 2)
+        ey = np.exp(-0.5 * ((self._X[:, 1:2] - grid.ys[None, :]) / length) ** 2)
+        ny, nx = grid.shape
+        mean, var = np.empty((ny, nx)), np.empty((ny, nx))
+        rows_per_chunk = max(1, self._chunk_size() // nx)
+        for start in range(0, ny, rows_per_chunk):
+            stop = min(ny, start + rows_per_chunk)
+            block = (ey[:, start:stop, None] * ex[:, None, :]).reshape(self.n, -1)
+            block *= amplitude**2
+            m, v = self._latent_block(block)
+            mean[start:stop], var[start:stop] = m.reshape(-1, nx), v.reshape(-1, nx)
+        return mean, var
+
+    def _latent_block(self, k_star: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        prior_var = self._theta[1] ** 2
+        if self._posterior is None:
+            m = k_star.shape[1]
+            return np.zeros(m), np.full(m, prior_var)
+        post = self._posterior
+        mean = k_star.T @ post.residual
+        v = linalg.solve_triangular(post.chol, post.sqrt_w[:, None] * k_star, lower=True)
+        var = prior_var - np.einsum("ij,ij->j", v, v)
+        return mean, np.maximum(var, 0.0)
+
+    def proba(self, Xs: np.ndarray) -> np.ndarray:
+        """Probability of presence at ``Xs`` (m, 2) mm: sigma(mu / sqrt(1 + pi Sigma / 8))."""
+        return probit_average(*self.latent(Xs))
+
+    def _chunk_size(self) -> int:
+        return max(1, self.chunk_bytes // (8 * max(self.n, 1)))
+
+    def _chunks(self, m: int) -> list[slice]:
+        size = self._chunk_size()
+        return [slice(start, min(m, start + size)) for start in range(0, m, size)]
+
+
+def probit_average(mean: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """Approximate E[sigma(f)] for f ~ N(mean, var): sigma(mean / sqrt(1 + pi var / 8))."""
+    return expit(mean / np.sqrt(1.0 + (math.pi / 8.0) * var))
+
+
+def _sqdist(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    # Two coordinates only: explicit differences are exact and as fast as the GEMM expansion.
+    dx = A[:, 0:1] - B[None, :, 0]
+    dy = A[:, 1:2] - B[None, :, 1]
+    return dx * dx + dy * dy
+
+
+def _chol_b(K: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
+    B = sqrt_w[:, None] * K * sqrt_w[None, :]
+    B[np.diag_indices_from(B)] += 1.0
+    return linalg.cholesky(B, lower=True, check_finite=False)
+
+
+def _check_points(X: np.ndarray, what: str) -> np.ndarray:
+    try:
+        X = np.asarray(X, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise DataError(f"{what} must be numbers: {error}") from None
+    if X.ndim == 1 and X.size == 0:
+        X = X.reshape(0, 2)
+    if X.ndim != 2 or X.shape[1] != 2:
+        raise DataError(f"{what} must be an (n, 2) array of (x, y) mm, got shape {X.shape}")
+    if not np.all(np.isfinite(X)):
+        raise DataError(f"{what} contain NaN or inf")
+    return X
+
+
+def _check_data(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    X = _check_points(X, "training points")
+    labels = np.asarray(y)
+    if labels.ndim != 1 or labels.shape[0] != X.shape[0]:
+        raise DataError(
+            f"labels must be a 1-D array with one label per point: {labels.shape} labels "
+            f"for {X.shape[0]} points"
+        )
+    if labels.size and not np.all((labels == 0) | (labels == 1)):
+        bad = sorted({str(v) for v in labels[(labels != 0) & (labels != 1)].tolist()})[:5]
+        raise DataError(f"labels must be 0 or 1, got {', '.join(bad)}")
+    return X.copy(), labels.astype(float)
+
+
+def _check_theta(theta: tuple[float, float]) -> tuple[float, float]:
+    values = tuple(float(v) for v in theta)
+    if len(values) != 2 or not all(math.isfinite(v) and v > 0 for v in values):
+        raise ConfigurationError(f"theta must be (length_mm, amplitude) > 0, got {theta!r}")
+    return values  # type: ignore[return-value]
+
+
+def _check_bounds(
+    bounds: tuple[tuple[float, float], tuple[float, float]],
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    try:
+        (l_lo, l_hi), (a_lo, a_hi) = ((float(lo), float(hi)) for lo, hi in bounds)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"bounds must be ((lo, hi), (lo, hi)), got {bounds!r}") from None
+    for name, lo, hi in (("length", l_lo, l_hi), ("amplitude", a_lo, a_hi)):
+        if not (0 < lo <= hi and math.isfinite(hi)):
+            raise ConfigurationError(f"{name} bounds must satisfy 0 < lo <= hi, got ({lo}, {hi})")
+    return (l_lo, l_hi), (a_lo, a_hi)

@@ -1,0 +1,364 @@
+"""Run directories: everything one episode did, written as it happens, readable without executing.
+
+``run.json`` (configuration, versions, seeds), ``touches/NNNNN.npz`` (one per press, written before
+the next press starts), ``steps.jsonl`` (one line per step, flushed and synced), final maps.
+Only JSON and ``.npz`` read with ``allow_pickle=False``; a truncated tail is detected and reported.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+import math
+import os
+import re
+import time
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from explore.errors import ConfigurationError, DataError, TruncatedRecordError
+from explore.perception import Perception
+from explore.rig import Touch
+
+__all__ = ["RUN_FORMAT", "RecordedTouch", "RunDirectory", "StepsLog"]
+
+log = logging.getLogger(__name__)
+
+RUN_FORMAT = "palpate-run"
+RUN_FORMAT_VERSION = 1
+_TOUCH_NAME = re.compile(r"^(\d{5})\.npz$")
+
+
+@dataclass(frozen=True, eq=False)
+class RecordedTouch:
+    """One press as the run directory holds it.
+
+    Attributes:
+        index: Press index (0-based).
+        x: Sensor axis x, mm.
+        y: Sensor axis y, mm.
+        observations: ``(k, 3)`` training points (x mm, y mm, label) the press gave.
+        cloud: ``(m, 3)`` float32 thresholded point cloud (x, y, height) mm.
+        depth: The depth image, mm, when images were saved.
+        reference: The reference image, mm, when images were saved.
+        valid: The valid-pixel mask, when images were saved.
+        mm_per_px: Image scale, mm per pixel.
+        rotation_deg: Image rotation, degrees.
+        press_depth: Press depth below the foam surface, mm.
+        meta: The rig's extras, as JSON.
+    """
+
+    index: int
+    x: float
+    y: float
+    observations: np.ndarray
+    cloud: np.ndarray
+    depth: np.ndarray | None
+    reference: np.ndarray | None
+    valid: np.ndarray | None
+    mm_per_px: float
+    rotation_deg: float
+    press_depth: float
+    meta: dict[str, Any]
+
+    def to_touch(self) -> Touch:
+        """Rebuild the `Touch` (requires a run recorded with images)."""
+        if self.depth is None or self.reference is None or self.valid is None:
+            raise DataError(f"touch {self.index} was recorded without images")
+        return Touch(
+            self.x,
+            self.y,
+            self.depth,
+            self.reference,
+            self.mm_per_px,
+            self.valid,
+            self.press_depth,
+            self.rotation_deg,
+            self.meta,
+        )
+
+
+@dataclass
+class StepsLog:
+    """The readable records of ``steps.jsonl``.
+
+    Attributes:
+        records: Every record before the first damaged line.
+        damaged_line: 1-based number of the first line that was cut short or unreadable.
+        reason: What was wrong with it.
+    """
+
+    records: list[dict[str, Any]] = field(default_factory=list)
+    damaged_line: int | None = None
+    reason: str = ""
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON-serializable")
+
+
+def to_json(value: Any, indent: int | None = None) -> str:
+    """Serialize ``value`` as strict JSON (no NaN), numpy scalars and arrays included."""
+    return json.dumps(value, default=_json_default, allow_nan=False, indent=indent)
+
+
+def _fsync_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: a synced temporary file renamed into place."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as out:
+        out.write(data)
+        out.flush()
+        os.fsync(out.fileno())
+    os.replace(tmp, path)
+
+
+def _npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def load_npz(path: Path) -> dict[str, np.ndarray]:
+    """Read every array of an ``.npz`` file without unpickling anything.
+
+    Raises:
+        TruncatedRecordError: The file is cut short or damaged.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {name: data[name] for name in data.files}
+    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError) as error:
+        if isinstance(error, FileNotFoundError):
+            raise
+        raise TruncatedRecordError(f"{path}: damaged or truncated .npz file ({error})") from None
+
+
+class RunDirectory:
+    """One episode's directory on disk (see the module docstring for its layout)."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.touches_dir = self.path / "touches"
+        self.steps_path = self.path / "steps.jsonl"
+        self.config: dict[str, Any] = {}
+        self._reference: np.ndarray | None = None
+        self._valid: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+
+    @classmethod
+    def create(cls, path: str | os.PathLike[str], config: Mapping[str, Any]) -> RunDirectory:
+        """Start a new run directory; refuses one that already holds a run."""
+        run = cls(path)
+        if (run.path / "run.json").exists():
+            raise ConfigurationError(
+                f"{run.path} already holds a run; resume it or choose another directory"
+            )
+        run.touches_dir.mkdir(parents=True, exist_ok=True)
+        run.config = {
+            "format": RUN_FORMAT,
+            "version": RUN_FORMAT_VERSION,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            **config,
+        }
+        _fsync_write(run.path / "run.json", to_json(run.config, indent=2).encode() + b"\n")
+        run.steps_path.touch()
+        return run
+
+    @classmethod
+    def open(cls, path: str | os.PathLike[str]) -> RunDirectory:
+        """Open an existing run directory and read its ``run.json``."""
+        run = cls(path)
+        config_path = run.path / "run.json"
+        if not config_path.is_file():
+            raise DataError(f"{run.path} is not a run directory (no run.json)")
+        try:
+            config = json.loads(config_path.read_text())
+        except json.JSONDecodeError as error:
+            raise DataError(
+                f"{config_path}:{error.lineno}:{error.colno}: not valid JSON ({error.msg})"
+            ) from None
+        if not isinstance(config, dict) or config.get("format") != RUN_FORMAT:
+            raise DataError(f"{config_path} is not a palpate run (format {RUN_FORMAT!r})")
+        if config.get("version") != RUN_FORMAT_VERSION:
+            raise DataError(
+                f"{config_path} has format version {config.get('version')!r}; "
+                f"this palpate reads version {RUN_FORMAT_VERSION}"
+            )
+        run.config = config
+        reference = run.path / "reference.npz"
+        if reference.is_file():
+            arrays = load_npz(reference)
+            run._reference, run._valid = arrays.get("reference"), arrays.get("valid")
+        return run
+
+    # ------------------------------------------------------------------ touches
+
+    def touch_path(self, index: int) -> Path:
+        """Path of press ``index``'s file."""
+        return self.touches_dir / f"{index:05d}.npz"
+
+    def write_touch(
+        self, index: int, touch: Touch, perception: Perception, save_images: bool
+    ) -> None:
+        """Record press ``index`` (synced to disk before returning)."""
+        obs = np.array([[o.x, o.y, o.label] for o in perception.observations], dtype=float)
+        arrays: dict[str, np.ndarray] = {
+            "position": np.array([touch.x, touch.y]),
+            "geometry": np.array([touch.mm_per_px, touch.rotation_deg, touch.press_depth]),
+            "observations": obs.reshape(-1, 3),
+            "cloud": perception.cloud,
+            "meta": np.array(to_json(touch.meta)),
+        }
+        if save_images:
+            arrays["depth"] = touch.depth
+            if self._reference is None:
+                self._write_reference(touch)
+            if not np.array_equal(touch.reference, self._reference):
+                arrays["reference"] = touch.reference
+            if not np.array_equal(touch.valid, self._valid):
+                arrays["valid"] = touch.valid
+        _fsync_write(self.touch_path(index), _npz_bytes(arrays))
+
+    def _write_reference(self, touch: Touch) -> None:
+        self._reference, self._valid = touch.reference, touch.valid
+        arrays = {"reference": touch.reference, "valid": touch.valid}
+        _fsync_write(self.path / "reference.npz", _npz_bytes(arrays))
+
+    def read_touch(self, index: int) -> RecordedTouch:
+        """Read press ``index``.
+
+        Raises:
+            TruncatedRecordError: The file is damaged or cut short.
+            FileNotFoundError: There is no such press.
+        """
+        path = self.touch_path(index)
+        arrays = load_npz(path)
+        try:
+            x, y = (float(v) for v in arrays["position"])
+            mm_per_px, rotation, press_depth = (float(v) for v in arrays["geometry"])
+            observations = arrays["observations"].astype(float).reshape(-1, 3)
+            cloud = arrays["cloud"].astype(np.float32).reshape(-1, 3)
+            meta = json.loads(str(arrays["meta"]))
+        except (KeyError, ValueError, TypeError) as error:
+            raise DataError(f"{path}: missing or malformed field ({error})") from None
+        depth = arrays.get("depth")
+        reference = arrays.get("reference", self._reference if depth is not None else None)
+        valid = arrays.get("valid", self._valid if depth is not None else None)
+        return RecordedTouch(
+            index, x, y, observations, cloud, depth, reference, valid,
+            mm_per_px, rotation, press_depth, meta,
+        )  # fmt: skip
+
+    def readable_touches(self) -> int:
+        """Number of consecutive readable presses from press 0 (damaged ones are reported)."""
+        count = 0
+        while self.touch_path(count).is_file():
+            try:
+                self.read_touch(count)
+            except DataError as error:
+                log.warning("%s; keeping the %d presses before it", error, count)
+                break
+            count += 1
+        return count
+
+    # ------------------------------------------------------------------ steps
+
+    def append_step(self, record: Mapping[str, Any]) -> None:
+        """Append one step record to ``steps.jsonl``, flushed and synced before returning."""
+        line = to_json(record).encode() + b"\n"
+        with open(self.steps_path, "ab") as out:
+            out.write(line)
+            out.flush()
+            os.fsync(out.fileno())
+
+    def read_steps(self) -> StepsLog:
+        """Read ``steps.jsonl`` up to the first damaged line (which is reported, not raised)."""
+        if not self.steps_path.is_file():
+            return StepsLog()
+        data = self.steps_path.read_bytes()
+        lines = data.split(b"\n")
+        tail = lines.pop()  # empty when the file ends with a newline
+        out = StepsLog()
+        for number, raw in enumerate(lines, start=1):
+            try:
+                record = json.loads(raw)
+                if not isinstance(record, dict):
+                    raise ValueError("not a JSON object")
+            except ValueError as error:
+                out.damaged_line, out.reason = number, f"unreadable line ({error})"
+                return out
+            out.records.append(record)
+        if tail.strip():
+            out.damaged_line = len(lines) + 1
+            out.reason = "last line cut short (no newline)"
+        return out
+
+    def rewrite_steps(self, records: list[Mapping[str, Any]]) -> None:
+        """Replace ``steps.jsonl`` by ``records``, keeping the old file beside it if it differed."""
+        new = b"".join(to_json(r).encode() + b"\n" for r in records)
+        if self.steps_path.is_file():
+            old = self.steps_path.read_bytes()
+            if old == new:
+                return
+            backup = self.steps_path.with_name(f"steps.jsonl.{time.strftime('%Y%m%dT%H%M%S')}")
+            backup.write_bytes(old)
+            log.warning("steps.jsonl rewritten; the previous version is kept as %s", backup.name)
+        _fsync_write(self.steps_path, new)
+
+    # ------------------------------------------------------------------ extras and results
+
+    def write_arrays(self, name: str, arrays: Mapping[str, np.ndarray]) -> None:
+        """Write a named ``.npz`` of arrays in the directory (atomically)."""
+        _fsync_write(self.path / f"{name}.npz", _npz_bytes(arrays))
+
+    def read_arrays(self, name: str) -> dict[str, np.ndarray]:
+        """Read a named ``.npz`` written by `write_arrays`."""
+        return load_npz(self.path / f"{name}.npz")
+
+    def write_json(self, name: str, value: Any) -> None:
+        """Write a named JSON file in the directory (atomically)."""
+        _fsync_write(self.path / f"{name}.json", to_json(value, indent=2).encode() + b"\n")
+
+    def read_json(self, name: str) -> Any:
+        """Read a named JSON file written by `write_json`."""
+        path = self.path / f"{name}.json"
+        try:
+            return json.loads(path.read_text())
+        except json.JSONDecodeError as error:
+            raise DataError(f"{path}:{error.lineno}:{error.colno}: {error.msg}") from None
+
+
+def check_compatible(stored: Mapping[str, Any], current: Mapping[str, Any], where: str) -> None:
+    """Raise `ConfigurationError` naming the first key where two configurations differ."""
+    for key in sorted(set(stored) | set(current)):
+        a, b = stored.get(key), current.get(key)
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            check_compatible(a, b, f"{where}.{key}")
+        elif not _same(a, b):
+            raise ConfigurationError(
+                f"the run directory was recorded with {where}.{key} = {a!r}, "
+                f"but this run has {b!r}; resume with the same settings"
+            )
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, float | int) and isinstance(b, float | int):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-12)
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return a == b

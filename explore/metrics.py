@@ -1,0 +1,124 @@
+"""Episode metrics on the workspace grid: cross-entropy, IoU, latent variance, height MSE, travel.
+
+Cross-entropy and IoU are computed against both presence masks of the ground truth, each beside
+the cross-entropy of the no-information map that predicts the mask's base rate everywhere.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from explore.errors import ConfigurationError, DataError
+from explore.rig import GroundTruth
+
+__all__ = [
+    "RigTimeModel",
+    "base_rate_cross_entropy",
+    "cross_entropy",
+    "evaluate_maps",
+    "height_mse",
+    "iou",
+]
+
+PROBABILITY_CLIP = 1e-12
+
+
+def _check_pair(values: np.ndarray, mask: np.ndarray, what: str) -> None:
+    if values.shape != mask.shape:
+        raise DataError(f"{what} has shape {values.shape} but the mask has {mask.shape}")
+    if values.size == 0:
+        raise DataError(f"{what} is empty")
+
+
+def cross_entropy(probability: np.ndarray, presence: np.ndarray) -> float:
+    """Mean binary cross-entropy of ``probability`` against bool ``presence`` (nats).
+
+    Probabilities are clipped to [1e-12, 1 - 1e-12] so that a confident mistake costs about 27.6.
+    """
+    _check_pair(probability, presence, "probability map")
+    p = np.clip(probability, PROBABILITY_CLIP, 1.0 - PROBABILITY_CLIP)
+    return float(-np.mean(np.where(presence, np.log(p), np.log1p(-p))))
+
+
+def base_rate_cross_entropy(presence: np.ndarray) -> float:
+    """Cross-entropy of the map that predicts the mask's base rate at every point (nats)."""
+    rate = float(np.mean(presence))
+    return cross_entropy(np.full(presence.shape, rate), presence)
+
+
+def iou(probability: np.ndarray, presence: np.ndarray, threshold: float = 0.5) -> float:
+    """Intersection over union of ``{probability > threshold}`` with ``presence``.
+
+    Two empty sets agree perfectly (1.0).
+    """
+    _check_pair(probability, presence, "probability map")
+    predicted = probability > threshold
+    union = np.count_nonzero(predicted | presence)
+    if union == 0:
+        return 1.0
+    return float(np.count_nonzero(predicted & presence) / union)
+
+
+def height_mse(height: np.ndarray, truth_height: np.ndarray) -> float:
+    """Mean squared error between a fused height map and the true height, mm^2."""
+    _check_pair(height, truth_height, "height map")
+    diff = height.astype(float) - truth_height
+    return float(np.mean(diff * diff))
+
+
+def evaluate_maps(
+    probability: np.ndarray, variance: np.ndarray, height: np.ndarray, truth: GroundTruth
+) -> dict[str, float]:
+    """All map metrics against ``truth``; the rasters live on ``truth.grid``.
+
+    Returns:
+        ``ce_<mask>`` and ``iou_<mask>`` for each mask, ``var_max``, ``var_mean`` and
+        ``mse_height`` (mm^2).
+    """
+    out: dict[str, float] = {}
+    for name in GroundTruth.MASKS:
+        mask = truth.mask(name)
+        out[f"ce_{name}"] = cross_entropy(probability, mask)
+        out[f"iou_{name}"] = iou(probability, mask)
+    out["var_max"] = float(np.max(variance))
+    out["var_mean"] = float(np.mean(variance))
+    out["mse_height"] = height_mse(height, truth.height)
+    return out
+
+
+@dataclass(frozen=True)
+class RigTimeModel:
+    """A simple estimate of how long the real rig spends on one press, s.
+
+    Attributes:
+        travel_feed_mm_min: Feed of the travel move between presses at safe height, mm/min.
+        press_feed_mm_min: Feed of the descent and the retract, mm/min.
+        stroke_mm: Distance from safe height to press depth, mm.
+        dwell_s: Settling time at depth before the capture, s.
+        capture_s: Frame capture and depth model, s.
+    """
+
+    travel_feed_mm_min: float = 1500.0
+    press_feed_mm_min: float = 300.0
+    stroke_mm: float = 17.0
+    dwell_s: float = 1.0
+    capture_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("travel_feed_mm_min", "press_feed_mm_min"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigurationError(f"{name} must be positive, got {value!r}")
+        for name in ("stroke_mm", "dwell_s", "capture_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigurationError(f"{name} must be non-negative, got {value!r}")
+
+    def press_time_s(self, travel_mm: float) -> float:
+        """Time of one press cycle after a travel move of ``travel_mm``, s."""
+        travel = 60.0 * travel_mm / self.travel_feed_mm_min
+        stroke = 2 * 60.0 * self.stroke_mm / self.press_feed_mm_min
+        return travel + stroke + self.dwell_s + self.capture_s
