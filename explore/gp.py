@@ -320,6 +320,8 @@ class LaplaceGPC:
         so each block is an outer product and needs no exponentials of its own.
         """
         length, amplitude = self._theta
+        if self._posterior is None:
+            return np.zeros(grid.shape), np.full(grid.shape, amplitude**2)
         ex = np.exp(-0.5 * ((self._X[:, 0:1] - grid.xs[None, :]) / length) ** 2)
         ey = np.exp(-0.5 * ((self._X[:, 1:2] - grid.ys[None, :]) / length) ** 2)
         ny, nx = grid.shape

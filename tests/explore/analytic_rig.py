@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from explore import GroundTruth, Grid, RigBase, Touch, Workspace
+from explore import Grid, GroundTruth, RigBase, Touch, Workspace
 
 BEAD_RADIUS_MM = 3.0
 

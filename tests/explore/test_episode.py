@@ -1,0 +1,237 @@
+import numpy as np
+import pytest
+
+from explore import ConfigurationError, DataError, WorkspaceError
+from explore.episode import Budget, EpisodeSettings, default_snapshots, load_result, run_episode
+from explore.policies import ProposedPolicy, RandomPolicy
+from tests.explore.analytic_rig import DiscRig, cluster_centres
+
+FAST = EpisodeSettings(metric_step_mm=1.0)
+SMALL = Budget(prior=4, exploration=6, mapping=6)
+
+
+def _rig(**kw):
+    return DiscRig(cluster_centres(), noise_mm=0.2, **kw)
+
+
+def test_phases_follow_the_budget_and_metrics_are_recorded():
+    records = []
+    result = run_episode(
+        _rig(), ProposedPolicy(), seed=0, budget=SMALL, settings=FAST, on_step=records.append
+    )
+    assert [s.phase for s in result.steps] == ["prior"] * 4 + ["exploration"] * 6 + ["mapping"] * 6
+    assert records == result.steps
+    assert all(s.metrics is not None for s in result.steps)
+    assert set(result.baseline_ce) == {"clusters", "beads"}
+    assert result.final.probability.shape == result.grid.shape == (91, 301)
+    assert result.X.shape[0] == result.steps[-1].n_train == len(result.y)
+    travel = np.sum(np.hypot(*np.diff(result.presses, axis=0).T))
+    assert result.steps[-1].travel_mm == pytest.approx(travel)
+
+
+def test_mapping_presses_find_more_beads_than_random():
+    hits = {}
+    for policy in (ProposedPolicy(), RandomPolicy()):
+        result = run_episode(_rig(), policy, seed=2, budget=Budget(8, 12, 20), settings=FAST)
+        mapping = [s for s in result.steps if s.phase == "mapping"]
+        hits[policy.name] = sum(s.n_clusters > 0 for s in mapping)
+    assert hits["proposed"] > hits["random"]
+
+
+def test_same_seed_same_episode_and_different_seed_differs():
+    a = run_episode(_rig(), RandomPolicy(), seed=5, budget=SMALL, settings=FAST)
+    b = run_episode(_rig(), RandomPolicy(), seed=5, budget=SMALL, settings=FAST)
+    c = run_episode(_rig(), RandomPolicy(), seed=6, budget=SMALL, settings=FAST)
+    np.testing.assert_array_equal(a.presses, b.presses)
+    np.testing.assert_array_equal(a.final.probability, b.final.probability)
+    assert not np.array_equal(a.presses, c.presses)
+
+
+def test_variance_stop_ends_exploration_early():
+    result = run_episode(
+        _rig(),
+        ProposedPolicy(),
+        seed=0,
+        settings=FAST,
+        budget=Budget(prior=8, exploration=30, mapping=2, variance_stop=1e6),
+    )
+    assert result.phase_counts() == {"prior": 8, "exploration": 0, "mapping": 2}
+
+
+def test_metrics_every_and_no_ground_truth():
+    sparse = EpisodeSettings(metric_step_mm=1.0, metrics_every=5)
+    result = run_episode(_rig(), RandomPolicy(), seed=0, budget=SMALL, settings=sparse)
+    measured = [i + 1 for i, s in enumerate(result.steps) if s.metrics is not None]
+    assert measured == [5, 10, 15, 16]
+
+    class Blind(DiscRig):
+        ground_truth = None
+
+    blind = run_episode(
+        Blind(cluster_centres()), RandomPolicy(), seed=0, budget=SMALL, settings=FAST
+    )
+    assert blind.baseline_ce is None and all(s.metrics is None for s in blind.steps)
+
+
+def test_snapshots_follow_the_papers_figures():
+    assert default_snapshots(Budget()) == (8, 16, 24, 40, 56, 72, 88, 152)
+    result = run_episode(_rig(), RandomPolicy(), seed=0, budget=Budget(8, 8, 8), settings=FAST)
+    assert sorted(result.snapshots) == [8, 16, 24]
+    assert result.snapshots[24].probability.shape == result.grid.shape
+
+
+def test_a_policy_outside_the_workspace_is_refused_before_pressing():
+    class Wild(RandomPolicy):
+        def choose(self, state):
+            return (400.0, 10.0)
+
+    rig = _rig()
+    with pytest.raises(WorkspaceError, match="outside the workspace"):
+        run_episode(rig, Wild(), seed=0, budget=SMALL, settings=FAST)
+    assert rig.presses == []
+
+
+def test_bad_seed_and_budget():
+    with pytest.raises(ConfigurationError, match="seed"):
+        run_episode(_rig(), RandomPolicy(), seed=-1)
+    with pytest.raises(ConfigurationError, match=r"budget\.prior"):
+        Budget(prior=-1)
+    with pytest.raises(ConfigurationError, match="at least one press"):
+        Budget(0, 0, 0)
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def _interrupt_after(k):
+    def callback(record):
+        if record.index == k - 1:
+            raise KeyboardInterrupt
+
+    return callback
+
+
+@pytest.mark.parametrize("policy_class", [ProposedPolicy, RandomPolicy])
+def test_an_interrupted_run_resumes_to_the_same_result(tmp_path, policy_class):
+    budget = Budget(4, 6, 8)
+    full = run_episode(
+        _rig(), policy_class(), seed=3, budget=budget, settings=FAST, run_dir=tmp_path / "full"
+    )
+    with pytest.raises(KeyboardInterrupt):
+        run_episode(
+            _rig(),
+            policy_class(),
+            seed=3,
+            budget=budget,
+            settings=FAST,
+            run_dir=tmp_path / "cut",
+            on_step=_interrupt_after(7),
+        )
+    rig = _rig()
+    resumed = run_episode(
+        rig,
+        policy_class(),
+        seed=3,
+        budget=budget,
+        settings=FAST,
+        run_dir=tmp_path / "cut",
+        resume=True,
+    )
+    assert resumed.resumed_from == 7 and len(rig.presses) == 18 - 7
+    np.testing.assert_array_equal(resumed.presses, full.presses)
+    np.testing.assert_array_equal(resumed.final.probability, full.final.probability)
+    np.testing.assert_array_equal(resumed.final.height, full.final.height)
+    assert [s.metrics for s in resumed.steps] == [s.metrics for s in full.steps]
+    lines = (tmp_path / "cut" / "steps.jsonl").read_text().splitlines()
+    assert len(lines) == 18
+
+
+def test_resume_after_a_power_cut_mid_line_and_mid_touch(tmp_path):
+    budget = Budget(4, 4, 4)
+    full = run_episode(_rig(), ProposedPolicy(), seed=1, budget=budget, settings=FAST)
+    run_dir = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        run_episode(
+            _rig(),
+            ProposedPolicy(),
+            seed=1,
+            budget=budget,
+            settings=FAST,
+            run_dir=run_dir,
+            on_step=_interrupt_after(6),
+        )
+    steps = run_dir / "steps.jsonl"
+    steps.write_bytes(steps.read_bytes()[:-10])  # the 6th line is cut short
+    touch = run_dir / "touches" / "00005.npz"
+    touch.write_bytes(touch.read_bytes()[:100])  # and so is the 6th touch
+    rig = _rig()
+    resumed = run_episode(
+        rig, ProposedPolicy(), seed=1, budget=budget, settings=FAST, run_dir=run_dir, resume=True
+    )
+    assert resumed.resumed_from == 5 and len(rig.presses) == 12 - 5
+    np.testing.assert_array_equal(resumed.presses, full.presses)
+    assert list(run_dir.glob("steps.jsonl.*")), "the damaged steps file is kept"
+
+
+def test_resume_with_other_settings_or_another_rig_is_refused(tmp_path):
+    run_dir = tmp_path / "run"
+    run_episode(_rig(), RandomPolicy(), seed=1, budget=SMALL, settings=FAST, run_dir=run_dir)
+    with pytest.raises(ConfigurationError, match=r"run.seed = 1"):
+        run_episode(
+            _rig(),
+            RandomPolicy(),
+            seed=2,
+            budget=SMALL,
+            settings=FAST,
+            run_dir=run_dir,
+            resume=True,
+        )
+    with pytest.raises(ConfigurationError, match=r"rig.identity.seed"):
+        run_episode(
+            _rig(seed=9),
+            RandomPolicy(),
+            seed=1,
+            budget=SMALL,
+            settings=FAST,
+            run_dir=run_dir,
+            resume=True,
+        )
+    with pytest.raises(ConfigurationError, match="already holds a run"):
+        run_episode(_rig(), RandomPolicy(), seed=1, budget=SMALL, settings=FAST, run_dir=run_dir)
+
+
+def test_a_run_directory_from_another_configuration_diverges(tmp_path):
+    run_dir = tmp_path / "run"
+    run_episode(_rig(), RandomPolicy(), seed=1, budget=SMALL, settings=FAST, run_dir=run_dir)
+    # Rewrite press 2 as if it had gone elsewhere.
+    from explore.journal import RunDirectory
+
+    run = RunDirectory.open(run_dir)
+    path = run.touch_path(2)
+    arrays = dict(np.load(path, allow_pickle=False))
+    arrays["position"] = arrays["position"] + 1.0
+    np.savez_compressed(path, **arrays)
+    with pytest.raises(DataError, match="does not belong to this configuration"):
+        run_episode(
+            _rig(),
+            RandomPolicy(),
+            seed=1,
+            budget=SMALL,
+            settings=FAST,
+            run_dir=run_dir,
+            resume=True,
+        )
+
+
+def test_load_result_reads_back_what_the_run_wrote(tmp_path):
+    run_dir = tmp_path / "run"
+    result = run_episode(
+        _rig(), ProposedPolicy(), seed=4, budget=Budget(8, 8, 8), settings=FAST, run_dir=run_dir
+    )
+    loaded = load_result(run_dir)
+    assert loaded.steps == result.steps
+    np.testing.assert_array_equal(loaded.final.probability, result.final.probability)
+    assert sorted(loaded.snapshots) == sorted(result.snapshots)
+    assert loaded.baseline_ce == result.baseline_ce
+    assert (run_dir / "topography.ply").is_file()

@@ -1,0 +1,116 @@
+import numpy as np
+import pytest
+
+from explore import ConfigurationError, Touch
+from explore.perception import PerceptionParams, deformation, observations, perceive
+
+H = W = 200
+MM = 0.1
+
+
+def _touch(bumps, *, x=100.0, y=50.0, rotation=0.0, noise=0.0, seed=0, valid=None):
+    reference = np.full((H, W), 30.0, dtype=np.float32)
+    depth = reference.copy()
+    v, u = np.mgrid[0:H, 0:W]
+    for cu, cv, radius, height in bumps:
+        inside = (u - cu) ** 2 + (v - cv) ** 2 <= radius**2
+        depth[inside] -= height
+    if noise:
+        depth += np.random.default_rng(seed).normal(0, noise, depth.shape).astype(np.float32)
+    if valid is None:
+        valid = np.ones((H, W), dtype=bool)
+    return Touch(x, y, depth, reference, MM, valid, 12.0, rotation)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_centroid_of_a_disc_is_within_half_a_pixel(seed):
+    rng = np.random.default_rng(seed)
+    cu, cv = rng.uniform(40, 160, 2)
+    radius = rng.uniform(12, 35)
+    result = perceive(_touch([(cu, cv, radius, 3.0)]))
+    (cluster,) = result.clusters
+    assert np.hypot(cluster.u - cu, cluster.v - cv) < 0.5
+    assert cluster.area_mm2 == pytest.approx(np.pi * (radius * MM) ** 2, rel=0.1)
+    # the workspace centroid is the pixel centroid mapped through the touch
+    expected = (100.0 + (cu - 99.5) * MM, 50.0 - (cv - 99.5) * MM)
+    assert (cluster.x, cluster.y) == pytest.approx(expected, abs=0.05)
+
+
+def test_two_clusters_give_two_label_one_points():
+    obs = observations(_touch([(50, 60, 20, 3.0), (150, 140, 25, 2.5)]))
+    assert sorted(o.label for o in obs) == [1, 1]
+    xs = sorted(round(o.x, 1) for o in obs)
+    assert xs == pytest.approx([100.0 + (50 - 99.5) * MM, 100.0 + (150 - 99.5) * MM], abs=0.06)
+
+
+def test_noise_below_eps_gives_one_label_zero_point_at_the_press():
+    obs = observations(_touch([], noise=0.3, x=42.0, y=17.0))
+    assert obs == [type(obs[0])(42.0, 17.0, 0)]
+
+
+def test_bumps_at_or_below_eps_are_ignored():
+    result = perceive(_touch([(100, 100, 30, 1.5)]), PerceptionParams(eps_mm=1.55))
+    assert not result.clusters and result.cloud.shape == (0, 3)
+    assert np.count_nonzero(result.deformation) == 0
+
+
+def test_clusters_below_the_minimum_area_are_noise():
+    # radius 10 px = 1 mm: area about 3.1 mm^2
+    touch = _touch([(100, 100, 10, 3.0)])
+    assert observations(touch, min_area_mm2=4.0)[0].label == 0
+    assert observations(touch, min_area_mm2=2.0)[0].label == 1
+
+
+def test_invalid_pixels_are_not_seen():
+    valid = np.ones((H, W), dtype=bool)
+    valid[:, :100] = False
+    touch = _touch([(50, 100, 20, 3.0)], valid=valid)
+    assert observations(touch)[0].label == 0
+    assert np.all(deformation(touch)[:, :100] == 0)
+
+
+@pytest.mark.parametrize("rotation", [90.0, -45.0])
+def test_rotation_moves_the_centroid_in_the_workspace(rotation):
+    cu, cv = 150.0, 100.0  # 5.05 mm along the image's u axis
+    (cluster,) = perceive(_touch([(cu, cv, 20, 3.0)], rotation=rotation)).clusters
+    angle = np.radians(rotation)
+    offset = (cu - 99.5) * MM
+    assert (cluster.x, cluster.y) == pytest.approx(
+        (100.0 + offset * np.cos(angle), 50.0 + offset * np.sin(angle)), abs=0.05
+    )
+
+
+def test_point_cloud_holds_thresholded_deformation_in_workspace_mm():
+    result = perceive(_touch([(100, 100, 10, 3.0)]), PerceptionParams(min_area_mm2=0))
+    cloud = result.cloud
+    assert cloud.dtype == np.float32 and cloud.shape[1] == 3
+    assert np.all(cloud[:, 2] == pytest.approx(3.0))
+    assert np.all(np.hypot(cloud[:, 0] - 100.05, cloud[:, 1] - 49.95) <= 1.05)
+    assert len(cloud) == np.count_nonzero(result.deformation)
+
+
+def test_a_single_pixel_cluster_is_found_where_it_is():
+    result = perceive(_touch([(60, 70, 0, 3.0)]), PerceptionParams(min_area_mm2=0.0))
+    (cluster,) = result.clusters
+    assert (cluster.u, cluster.v) == pytest.approx((60, 70), abs=0.01)
+
+
+def test_a_hull_without_area_uses_the_mean_of_its_vertices(monkeypatch):
+    # Canny always draws a closed ring, so feed the contour finder a bare segment instead.
+    import explore.perception as perception
+
+    monkeypatch.setattr(perception.cv2, "Canny", lambda mask, lo, hi: mask)
+    result = perceive(
+        _touch([(60, 70, 0, 3.0), (61, 70, 0, 3.0), (62, 70, 0, 3.0)]),
+        PerceptionParams(min_area_mm2=0.0),
+    )
+    (cluster,) = result.clusters
+    assert cluster.area_mm2 == 0.0
+    assert (cluster.u, cluster.v) == pytest.approx((61, 70))
+
+
+def test_bad_parameters_are_configuration_errors():
+    with pytest.raises(ConfigurationError, match="eps_mm"):
+        PerceptionParams(eps_mm=-1)
+    with pytest.raises(ConfigurationError, match="min_area_mm2"):
+        PerceptionParams(min_area_mm2=float("nan"))
