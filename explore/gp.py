@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg, optimize
+from scipy.linalg import blas, lapack
 from scipy.special import expit, log_expit
 
 from explore.errors import ConfigurationError, DataError
@@ -115,6 +116,7 @@ class LaplaceGPC:
         self.chunk_bytes = int(chunk_bytes)
         self._X = np.zeros((0, 2))
         self._y = np.zeros(0)
+        self._sq = np.zeros((0, 0))
         self._posterior: Posterior | None = None
         self._last_mode: np.ndarray | None = None
 
@@ -165,6 +167,7 @@ class LaplaceGPC:
         X, y = _check_data(X, y)
         warm = self._warm_start(X)
         self._X, self._y = X, y
+        self._sq = _sqdist(X, X)  # every kernel matrix of this fit is a function of it
         if y.size == 0:
             self._posterior, self._last_mode = None, None
             return self
@@ -236,9 +239,14 @@ class LaplaceGPC:
         sq = _sqdist(A, B)
         return amplitude**2 * np.exp(sq * (-0.5 / length**2))
 
+    def _train_kernel(self, theta: tuple[float, float]) -> np.ndarray:
+        """The training kernel matrix K (without nu) at ``theta``."""
+        length, amplitude = theta
+        return amplitude**2 * np.exp(self._sq * (-0.5 / length**2))
+
     def _laplace(self, theta: tuple[float, float], remember: bool = True) -> Posterior:
         """Find the posterior mode at ``theta`` by Newton's method (R&W Algorithm 3.1)."""
-        K = self.kernel(self._X, self._X, theta)
+        K = self._train_kernel(theta)
         K[np.diag_indices_from(K)] += self.nu
         y = self._y
         f = self._last_mode if self._last_mode is not None else np.zeros(y.size)
@@ -249,7 +257,7 @@ class LaplaceGPC:
             sqrt_w = np.sqrt(w)
             chol = _chol_b(K, sqrt_w)
             b = w * f + (y - pi)
-            a = b - sqrt_w * linalg.cho_solve((chol, True), sqrt_w * (K @ b))
+            a = b - sqrt_w * linalg.cho_solve((chol, True), sqrt_w * (K @ b), check_finite=False)
             f_new = K @ a
             step = float(np.max(np.abs(f_new - f)))
             f = f_new
@@ -257,10 +265,12 @@ class LaplaceGPC:
                 converged = True
                 break
         if not converged:
+            # W and its factor belong to the previous iterate; bring them to the last one.
             log.debug("Newton stopped after %d iterations at theta=%s", iterations, theta)
-        pi = expit(f)
-        sqrt_w = np.sqrt(pi * (1.0 - pi))
-        chol = _chol_b(K, sqrt_w)
+            pi = expit(f)
+            sqrt_w = np.sqrt(pi * (1.0 - pi))
+            chol = _chol_b(K, sqrt_w)
+        # On convergence W and B are those of the iterate before f_hat, |df| < newton_tol away.
         lml = (
             -0.5 * float(a @ f)
             + float(np.sum(log_expit(np.where(y > 0, f, -f))))
@@ -268,34 +278,34 @@ class LaplaceGPC:
         )
         if remember:
             self._last_mode = f
-        return Posterior(theta, f, a, sqrt_w, chol, y - pi, lml, iterations, converged)
+        return Posterior(theta, f, a, sqrt_w, chol, y - expit(f), lml, iterations, converged)
 
     def _lml_and_gradient(self, theta: tuple[float, float]) -> tuple[float, np.ndarray]:
         """Log marginal likelihood and its gradient in log theta (R&W Algorithm 5.1)."""
         post = self._laplace(theta)
         length, _ = theta
-        K_rbf = self.kernel(self._X, self._X, theta)
+        K_rbf = self._train_kernel(theta)
         K = K_rbf.copy()
         K[np.diag_indices_from(K)] += self.nu
-        sqrt_w, chol = post.sqrt_w, post.chol
-        half = linalg.solve_triangular(chol, np.diag(sqrt_w), lower=True)
-        R = half.T @ half
-        C = linalg.solve_triangular(chol, sqrt_w[:, None] * K, lower=True)
+        sqrt_w = post.sqrt_w
+        R = sqrt_w[:, None] * _cho_inverse(post.chol) * sqrt_w[None, :]  # W^1/2 B^-1 W^1/2
+        KR = K @ R
         pi = expit(post.f_hat)
-        # d log q / d f_hat = -1/2 diag((K^-1 + W)^-1) dW/df; R&W print eq. 5.23 with the third
-        # derivative of log p in place of dW/df = -(that derivative), which flips the sign.
+        # d log q / d f_hat = -1/2 diag((K^-1 + W)^-1) dW/df, with (K^-1 + W)^-1 = K - K R K.
+        # R&W print eq. 5.23 with the third derivative of log p in place of
+        # dW/df = -(that derivative), which flips the sign.
         dw_df = pi * (1.0 - pi) * (1.0 - 2.0 * pi)
-        s2 = -0.5 * (np.diag(K) - np.einsum("ij,ij->j", C, C)) * dw_df
+        s2 = -0.5 * (np.diag(K) - np.einsum("ij,ij->i", KR, K)) * dw_df
         dlogp = self._y - pi
         derivatives = (
-            K_rbf * (_sqdist(self._X, self._X) / length**2),  # d K / d log length
+            K_rbf * (self._sq / length**2),  # d K / d log length
             2.0 * K_rbf,  # d K / d log amplitude
         )
         grad = np.empty(2)
         for j, dK in enumerate(derivatives):
             s1 = 0.5 * float(post.a @ dK @ post.a) - 0.5 * float(np.einsum("ij,ij->", R, dK))
             b = dK @ dlogp
-            s3 = b - K @ (R @ b)
+            s3 = b - KR @ b
             grad[j] = s1 + float(s2 @ s3)
         return post.log_marginal_likelihood, grad
 
@@ -316,24 +326,28 @@ class LaplaceGPC:
     def latent_grid(self, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
         """Predictive latent mean and variance over a grid, each ``(ny, nx)``.
 
-        Same values as `latent` on ``grid.points()``, faster: the kernel separates along x and y,
-        so each block is an outer product and needs no exponentials of its own.
+        Same values as `latent` on ``grid.points()``, faster and in little memory: the kernel
+        separates along x and y, so the mean is one ``(ny, n) @ (n, nx)`` product and each grid
+        row's variance is one triangular product with the row's y factors folded into
+        ``L^-1 W^1/2``; no ``n x m`` kernel block is ever formed.
         """
         length, amplitude = self._theta
         if self._posterior is None:
             return np.zeros(grid.shape), np.full(grid.shape, amplitude**2)
+        post = self._posterior
+        amp2 = amplitude**2
         ex = np.exp(-0.5 * ((self._X[:, 0:1] - grid.xs[None, :]) / length) ** 2)
         ey = np.exp(-0.5 * ((self._X[:, 1:2] - grid.ys[None, :]) / length) ** 2)
-        ny, nx = grid.shape
-        mean, var = np.empty((ny, nx)), np.empty((ny, nx))
-        rows_per_chunk = max(1, self._chunk_size() // nx)
-        for start in range(0, ny, rows_per_chunk):
-            stop = min(ny, start + rows_per_chunk)
-            block = (ey[:, start:stop, None] * ex[:, None, :]).reshape(self.n, -1)
-            block *= amplitude**2
-            m, v = self._latent_block(block)
-            mean[start:stop], var[start:stop] = m.reshape(-1, nx), v.reshape(-1, nx)
-        return mean, var
+        mean = amp2 * ((ey * post.residual[:, None]).T @ ex)
+        # v(x, y) = amp2 L^-1 W^1/2 (ex(x) * ey(y)); lower-triangular, so trmm does half the work.
+        half = linalg.solve_triangular(post.chol, np.diag(post.sqrt_w), lower=True)
+        ex_t = ex.T  # Fortran-ordered views: BLAS takes them without copies
+        var = np.empty(grid.shape)
+        for iy in range(grid.shape[0]):
+            folded_t = (half * ey[None, :, iy]).T
+            v_t = blas.dtrmm(amp2, folded_t, ex_t, side=1, lower=0)
+            var[iy] = amp2 - np.einsum("ij,ij->i", v_t, v_t)
+        return mean, np.maximum(var, 0.0)
 
     def _latent_block(self, k_star: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         prior_var = self._theta[1] ** 2
@@ -368,6 +382,14 @@ def _sqdist(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     dx = A[:, 0:1] - B[None, :, 0]
     dy = A[:, 1:2] - B[None, :, 1]
     return dx * dx + dy * dy
+
+
+def _cho_inverse(chol: np.ndarray) -> np.ndarray:
+    """Inverse of ``chol @ chol.T`` from its lower Cholesky factor (LAPACK potri)."""
+    inverse, info = lapack.dpotri(chol, lower=1)
+    if info != 0:
+        raise DataError(f"singular matrix in the marginal-likelihood gradient (potri info {info})")
+    return np.tril(inverse) + np.tril(inverse, -1).T
 
 
 def _chol_b(K: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:

@@ -1,0 +1,170 @@
+"""Time the method's hot paths: one planning step (warm refit + acquisition) and the metrics.
+
+Compares against the composition a user would write with scikit-learn's GPC and a Python loop
+over scipy.stats.qmc.discrepancy, measured in the same run. Writes benchmarks/results/.
+
+    python benchmarks/speed_explore.py [--repeats 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import platform
+import resource
+import statistics
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import qmc
+from threadpoolctl import threadpool_limits
+
+from explore import Grid, GroundTruth, Workspace
+from explore.episode import Budget
+from explore.gp import LaplaceGPC, probit_average
+from explore.metrics import evaluate_maps
+from explore.policies import Candidates, Phase, PlanningState, ProposedPolicy
+
+RESULTS = Path(__file__).resolve().parent / "results"
+WORKSPACE = Workspace()
+CENTRES = np.array([[60.0, 30.0], [150.0, 60.0], [240.0, 35.0]])
+
+
+def training_set(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """N points over the plate, labelled 1 near three clusters (like an episode's data)."""
+    X = WORKSPACE.from_unit(rng.random((n, 2)))
+    near = np.min(np.hypot(*(X[:, None, :] - CENTRES[None]).transpose(2, 0, 1)), axis=1)
+    y = (near < 20.0).astype(int)
+    flip = rng.random(n) < 0.05
+    return X, np.where(flip, 1 - y, y)
+
+
+def truth(grid: Grid) -> GroundTruth:
+    points = grid.points()
+    near = np.min(np.hypot(*(points[:, None, :] - CENTRES[None]).transpose(2, 0, 1)), axis=1)
+    beads = (near < 15.0).reshape(grid.shape)
+    return GroundTruth(grid, beads, beads, np.where(beads, 4.2, 0.0))
+
+
+def median_ms(samples: list[float]) -> float:
+    return 1000.0 * statistics.median(samples)
+
+
+def planning_step(n: int, repeats: int, rng: np.random.Generator) -> dict[str, float]:
+    """Median of: warm refit after one new point, then the exploration choice."""
+    X, y = training_set(n, rng)
+    presses = X[: max(1, n // 2)]
+    before = LaplaceGPC().fit(X[:-1], y[:-1])
+    candidates = Candidates(WORKSPACE)
+    for x, yy in presses:
+        candidates.mark_pressed(x, yy)
+    policy = ProposedPolicy()
+    policy.reset(WORKSPACE, Budget().prior, rng)
+    fit, choose = [], []
+    for _ in range(repeats):
+        gp = copy.deepcopy(before)
+        start = time.perf_counter()
+        gp.fit(X, y)
+        middle = time.perf_counter()
+        state = PlanningState(WORKSPACE, Phase.EXPLORATION, n, 0, presses, gp, candidates)
+        policy.choose(state)
+        end = time.perf_counter()
+        fit.append(middle - start)
+        choose.append(end - middle)
+    total = [a + b for a, b in zip(fit, choose, strict=True)]
+    return {
+        "refit_ms": median_ms(fit),
+        "acquisition_ms": median_ms(choose),
+        "step_ms": median_ms(total),
+    }
+
+
+def metrics_step(n: int, repeats: int, rng: np.random.Generator) -> float:
+    X, y = training_set(n, rng)
+    gp = LaplaceGPC().fit(X, y)
+    grid = WORKSPACE.grid(0.5)
+    gt = truth(grid)
+    height = np.zeros(grid.shape, dtype=np.float32)
+    samples = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        mean, var = gp.latent_grid(grid)
+        evaluate_maps(probit_average(mean, var), var, height, gt)
+        samples.append(time.perf_counter() - start)
+    return median_ms(samples)
+
+
+def baseline_step(n: int, repeats: int, rng: np.random.Generator) -> float:
+    """scikit-learn GPC fit + predict_proba on the candidates + a loop over qmc.discrepancy."""
+    from sklearn.gaussian_process import GaussianProcessClassifier
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+    X, y = training_set(n, rng)
+    presses = WORKSPACE.to_unit(X[: max(1, n // 2)])
+    candidates = WORKSPACE.grid(2.5).points()
+    unit = WORKSPACE.to_unit(candidates)
+    kernel = ConstantKernel(15.0**2, (0.25, 400.0)) * RBF(30.0, (5.0, 100.0)) + WhiteKernel(
+        1e-5, "fixed"
+    )
+    samples = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = GaussianProcessClassifier(kernel=kernel).fit(X, y)
+        model.predict_proba(candidates)
+        for c in unit:
+            qmc.discrepancy(np.vstack([presses, c[None]]), method="CD")
+        samples.append(time.perf_counter() - start)
+    return median_ms(samples)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--baseline-repeats", type=int, default=3)
+    parser.add_argument(
+        "--blas-threads",
+        type=int,
+        default=1,
+        help="BLAS threads for both sides (1, as palpate's CLI and sweep workers use)",
+    )
+    args = parser.parse_args()
+    with threadpool_limits(limits=args.blas_threads, user_api="blas"):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
+    rng = np.random.default_rng(0)
+    rows = {}
+    print(f"BLAS threads: {args.blas_threads}")
+    for n in (50, 150, 450):
+        row = planning_step(n, args.repeats, rng)
+        row["metrics_ms"] = metrics_step(n, max(3, args.repeats // 3), rng)
+        row["baseline_step_ms"] = baseline_step(n, args.baseline_repeats, rng)
+        row["speedup"] = row["baseline_step_ms"] / row["step_ms"]
+        rows[n] = row
+        print(
+            f"n={n:4d}  step {row['step_ms']:7.1f} ms (refit {row['refit_ms']:6.1f}, "
+            f"acquisition {row['acquisition_ms']:5.1f})  metrics {row['metrics_ms']:6.1f} ms  "
+            f"sklearn+scipy loop {row['baseline_step_ms']:8.1f} ms  ({row['speedup']:.0f}x)"
+        )
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak resident memory {peak_mb:.0f} MB")
+    RESULTS.mkdir(exist_ok=True)
+    report = {
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+        "blas_threads": args.blas_threads,
+        "rows": rows,
+        "peak_rss_mb": peak_mb,
+        "targets": {"step_150_ms": 100, "step_450_ms": 300, "metrics_150_ms": 300, "rss_mb": 500},
+    }
+    (RESULTS / "speed_explore.json").write_text(json.dumps(report, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
