@@ -8,10 +8,17 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
 
 from explore import __version__
-from explore.errors import PalpateError
+from explore.episode import Budget, EpisodeResult, EpisodeSettings, StepRecord, run_episode
+from explore.errors import ConfigurationError, PalpateError
+from explore.perception import PerceptionParams
+from explore.policies import Policy, ProposedPolicy, RandomPolicy
 
 log = logging.getLogger("palpate")
 
@@ -33,6 +40,305 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+
+
+# --- palpate configs generate | show (bead configurations; sim/) -----------------------------
+
+
+def _add_configs(sub: argparse._SubParsersAction) -> None:
+    configs = sub.add_parser("configs", help="generate or show bead configurations (plate files)")
+    actions = configs.add_subparsers(dest="configs_command", metavar="ACTION", required=True)
+    gen = actions.add_parser(
+        "generate", help="write N random configurations of connected bead clusters"
+    )
+    gen.add_argument("--count", type=int, required=True, metavar="N", help="files to write")
+    gen.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    gen.add_argument("--out", required=True, metavar="DIR", help="folder for the files")
+    gen.add_argument("--clusters", type=int, default=3, help="clusters per plate (default 3)")
+    gen.add_argument("--beads", type=float, default=34.0, help="mean beads per cluster (34)")
+    gen.add_argument("--spread", type=float, default=4.0, help="std of beads per cluster (4)")
+    gen.add_argument(
+        "--separation", type=int, default=2, help="empty holes kept between clusters (2)"
+    )
+    gen.add_argument("--force", action="store_true", help="overwrite existing files")
+    gen.set_defaults(handler=_configs_generate)
+    show = actions.add_parser("show", help="print a plate file with rulers; --png draws it")
+    show.add_argument("file", metavar="FILE", help="plate file (.txt)")
+    show.add_argument("--png", metavar="OUT.png", help="also draw the plate into this PNG")
+    show.set_defaults(handler=_configs_show)
+
+
+def _configs_generate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from explore.errors import ConfigurationError
+    from sim.plate import generate
+
+    if args.count < 1:
+        raise ConfigurationError(f"--count must be at least 1, got {args.count}")
+    if args.seed < 0:
+        raise ConfigurationError(f"--seed must be non-negative, got {args.seed}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / f"config_s{args.seed}_{index:03d}.txt" for index in range(args.count)]
+    existing = [str(path) for path in paths if path.exists()]
+    if existing and not args.force:
+        raise ConfigurationError(f"{existing[0]} exists (use --force to overwrite)")
+    for index, path in enumerate(paths):
+        # Each file has its own stream, so file i is the same whatever --count is.
+        rng = np.random.default_rng([args.seed, index])
+        configuration = generate(
+            rng,
+            clusters=args.clusters,
+            beads_mean=args.beads,
+            beads_spread=args.spread,
+            min_separation=args.separation,
+        )
+        configuration.write(
+            path,
+            comments=[
+                f"palpate configs generate --seed {args.seed}, file {index}: "
+                f"{args.clusters} clusters of about {args.beads:g} beads, "
+                f"{configuration.count} in all",
+                "'o' bead, '.' empty; first line row 9 (far), last line row 0 (near); "
+                "column 0 on the left",
+            ],
+        )
+        print(path)
+    return 0
+
+
+def _configs_show(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from explore.errors import ConfigurationError
+    from sim.plate import BeadConfiguration
+
+    if args.png and Path(args.png).suffix.lower() != ".png":
+        raise ConfigurationError(f"--png wants a .png file name, got {args.png!r}")
+    configuration = BeadConfiguration.read(args.file)
+    print(Path(args.file).name)
+    print(configuration.with_rulers())
+    print(f"beads: {configuration.count} in {configuration.groups()} groups (row/column touching)")
+    if args.png:
+        import cv2
+
+        from sim.drawing import draw_configuration
+
+        image = draw_configuration(configuration, title=Path(args.file).name)
+        if not cv2.imwrite(args.png, image):
+            raise OSError(f"could not write {args.png} (is it a writable .png path?)")
+        print(f"wrote {args.png}")
+    return 0
+
+
+_SUBCOMMANDS.append(_add_configs)
+
+
+# --- shared by the episode subcommands (run, rig, bench) -------------------------------------
+
+
+def _budget(text: str, variance_stop: float | None = None) -> Budget:
+    """Parse ``PRIOR,EXPLORATION,MAPPING`` (e.g. ``8,16,128``) into a `Budget`."""
+    parts = text.split(",")
+    try:
+        prior, exploration, mapping = (int(p) for p in parts)
+    except ValueError:
+        raise ConfigurationError(
+            f"--budget takes PRIOR,EXPLORATION,MAPPING press counts (e.g. 8,16,128), got {text!r}"
+        ) from None
+    return Budget(prior, exploration, mapping, variance_stop)
+
+
+def _add_episode_options(parser: argparse.ArgumentParser) -> None:
+    """Options every subcommand that runs episodes shares."""
+    parser.add_argument("--seed", type=int, default=0, help="episode (and simulator) seed")
+    parser.add_argument(
+        "--budget",
+        default="8,16,128",
+        metavar="P,E,M",
+        help="presses of prior, exploration and mapping (default 8,16,128, the paper's)",
+    )
+    parser.add_argument(
+        "--variance-stop",
+        type=float,
+        metavar="S",
+        help="end exploration early once the mean latent variance drops below S",
+    )
+    parser.add_argument("--prior", default="sobol", choices=["sobol", "halton", "lhs", "random"])
+    parser.add_argument(
+        "--rule",
+        default="pareto",
+        metavar="RULE",
+        help="choice among candidates: pareto (default), weighted[:W], objective, discrepancy",
+    )
+    parser.add_argument("--eps", type=float, default=1.55, help="deformation threshold, mm")
+    parser.add_argument(
+        "--min-area", type=float, default=4.0, help="smallest cluster, mm^2 (default 4)"
+    )
+
+
+def _policy(name: str, args: argparse.Namespace) -> Policy:
+    from explore.acquisition import selection_rule
+
+    if name == "proposed":
+        return ProposedPolicy(prior=args.prior, rule=selection_rule(args.rule))
+    if name == "random":
+        return RandomPolicy()
+    raise ConfigurationError(f"unknown policy {name!r}; use proposed or random")
+
+
+def _settings(args: argparse.Namespace, save_images: bool = True) -> EpisodeSettings:
+    return EpisodeSettings(
+        perception=PerceptionParams(args.eps, args.min_area), save_images=save_images
+    )
+
+
+class _Progress:
+    """A per-press progress bar on stderr (quiet when stderr is not a terminal)."""
+
+    def __init__(self, total: int, label: str) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(
+            total=total,
+            desc=label,
+            unit="press",
+            leave=False,
+            file=sys.stderr,
+            disable=None,
+            dynamic_ncols=True,
+        )
+
+    def __call__(self, record: StepRecord) -> None:
+        postfix = {"phase": record.phase, "train": record.n_train}
+        if record.metrics is not None:
+            postfix["CE"] = f"{record.metrics['ce_clusters']:.3f}"
+        self.bar.set_postfix(postfix, refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _summary_table(results: Sequence[tuple[str, EpisodeResult, float]]) -> str:
+    """The comparison table printed after episodes: CE, IoU, MSE and time per policy."""
+    header = (
+        f"{'policy':<10} {'presses':>7} {'CE +16':>7} {'CE end':>7} {'CE beads':>8} "
+        f"{'IoU end':>7} {'MSE mm2':>8} {'wall s':>7} {'rig min':>7}"
+    )
+    lines = [header, "-" * len(header)]
+    baseline = None
+    for name, result, wall_s in results:
+        if result.baseline_ce is not None:
+            baseline = result.baseline_ce
+        after = result.budget.prior + min(16, result.budget.exploration)
+        ce16 = result.series("ce_clusters")[after - 1] if len(result.steps) >= after else np.nan
+        last = result.steps[-1]
+        m = last.metrics or {}
+        lines.append(
+            f"{name:<10} {len(result.steps):>7d} {ce16:>7.3f} {m.get('ce_clusters', np.nan):>7.3f} "
+            f"{m.get('ce_beads', np.nan):>8.3f} {m.get('iou_clusters', np.nan):>7.3f} "
+            f"{m.get('mse_height', np.nan):>8.3f} {wall_s:>7.1f} {last.rig_time_s / 60:>7.1f}"
+        )
+    if baseline is not None:
+        lines.append(
+            f"base-rate map (predicts nothing): CE clusters {baseline['clusters']:.3f}, "
+            f"beads {baseline['beads']:.3f}"
+        )
+    return "\n".join(lines)
+
+
+# --- palpate run (one episode in simulation, or a comparison of policies) ---------------------
+
+
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    run = sub.add_parser(
+        "run",
+        help="run episodes in the MuJoCo testbed and compare policies",
+        description="Run one episode per policy on a simulated configuration, record each in a "
+        "run directory, and print a comparison table.",
+    )
+    run.add_argument(
+        "--config",
+        default="c01",
+        metavar="NAME|FILE",
+        help="a bundled configuration (c01..c10) or a plate file (default c01)",
+    )
+    run.add_argument(
+        "--policy",
+        default="proposed",
+        metavar="P[,P]",
+        help="proposed, random, or both as proposed,random (default proposed)",
+    )
+    run.add_argument("--out", metavar="DIR", help="run directory (default runs/CONFIG-sSEED)")
+    run.add_argument("--resume", action="store_true", help="continue the runs recorded in --out")
+    run.add_argument("--no-images", action="store_true", help="do not store depth images")
+    _add_episode_options(run)
+    run.set_defaults(handler=_run)
+
+
+def _configuration_path(spec: str) -> Path:
+    from sim.plate import bundled_configurations
+
+    path = Path(spec)
+    if path.is_file():
+        return path
+    bundled = {p.stem: p for p in bundled_configurations()}
+    if spec in bundled:
+        return bundled[spec]
+    raise ConfigurationError(
+        f"no plate file {spec!r} and no bundled configuration of that name "
+        f"(bundled: {', '.join(sorted(bundled))})"
+    )
+
+
+def _run(args: argparse.Namespace) -> int:
+    from threadpoolctl import threadpool_limits
+
+    from sim import SimRig
+    from sim.plate import BeadConfiguration
+
+    config_path = _configuration_path(args.config)
+    configuration = BeadConfiguration.read(config_path)
+    names = [n.strip() for n in args.policy.split(",") if n.strip()]
+    policies = [(name, _policy(name, args)) for name in names]
+    budget = _budget(args.budget, args.variance_stop)
+    settings = _settings(args, save_images=not args.no_images)
+    out = Path(args.out or Path("runs") / f"{config_path.stem}-s{args.seed}")
+    print(
+        f"{config_path.stem}: {configuration.count} beads; seed {args.seed}; "
+        f"budget {budget.prior}+{budget.exploration}+{budget.mapping}; runs in {out}"
+    )
+    results = []
+    with threadpool_limits(limits=1, user_api="blas"):
+        for name, policy in policies:
+            run_dir = out / name if len(policies) > 1 else out
+            progress = _Progress(budget.total, name)
+            started = time.perf_counter()
+            try:
+                with SimRig(configuration, seed=args.seed) as rig:
+                    result = run_episode(
+                        rig,
+                        policy,
+                        seed=args.seed,
+                        budget=budget,
+                        settings=settings,
+                        run_dir=run_dir,
+                        on_step=progress,
+                        resume=args.resume,
+                    )
+            finally:
+                progress.close()
+            results.append((name, result, time.perf_counter() - started))
+            print(f"{name}: {len(result.steps)} presses -> {run_dir}")
+    print(_summary_table(results))
+    return 0
+
+
+_SUBCOMMANDS.append(_add_run)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
