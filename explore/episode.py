@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,26 +22,38 @@ from explore import __version__
 from explore.errors import ConfigurationError, DataError
 from explore.gp import GPParams, LaplaceGPC, probit_average
 from explore.journal import RunDirectory, check_compatible
-from explore.metrics import RigTimeModel, base_rate_cross_entropy, evaluate_maps
-from explore.perception import Observation, PerceptionParams, perceive
+from explore.metrics import RigTimeModel, evaluate_maps
+from explore.perception import PerceptionParams, perceive
 from explore.policies import Candidates, Phase, PlanningState, Policy
-from explore.rig import Grid, GroundTruth, Rig, Workspace
+from explore.results import (
+    EpisodeResult,
+    MapSnapshot,
+    StepRecord,
+    load_result,
+    truth_arrays,
+    write_result,
+)
+from explore.rig import GroundTruth, Rig, Workspace
 from explore.topography import HeightMap
 
 __all__ = [
     "Budget",
+    "Episode",
     "EpisodeResult",
     "EpisodeSettings",
     "MapSnapshot",
     "StepRecord",
     "default_snapshots",
     "load_result",
+    "policy_generator",
     "run_episode",
 ]
 
 log = logging.getLogger(__name__)
 
 _SAME_POINT_MM = 1e-6
+
+OnStep = Callable[[StepRecord], None]
 
 
 @dataclass(frozen=True)
@@ -129,161 +141,34 @@ class EpisodeSettings:
         return out
 
 
-@dataclass(frozen=True)
-class StepRecord:
-    """What happened at one press (one line of ``steps.jsonl``).
+class Episode:
+    """The state of one episode: presses, observations, classifier, height map and schedule.
 
-    Attributes:
-        index: Press index (0-based).
-        phase: ``prior``, ``exploration`` or ``mapping``.
-        x: Press x, mm.
-        y: Press y, mm.
-        observations: Training points the press gave.
-        n_train: Training points after the press.
-        theta: Classifier hyperparameters after the refit (length_mm, amplitude).
-        travel_mm: Travel between presses so far, mm.
-        rig_time_s: Estimated rig time so far, s.
-        metrics: Map metrics after the press, when ground truth was known and measured.
-        timing: Wall time of each stage of this step, s.
+    `run_episode` drives it against a rig with a policy; a Gymnasium environment drives it one
+    action at a time. Call `plan` for the next press's `PlanningState` (None once the budget is
+    spent), press there, then `absorb` what the press gave.
+
+    Args:
+        workspace: Where presses may go, mm.
+        budget: Presses per phase.
+        settings: Perception, classifier, grids, snapshots.
+        truth: Ground truth on the metric grid for `measure`, if known.
     """
-
-    index: int
-    phase: str
-    x: float
-    y: float
-    observations: tuple[Observation, ...]
-    n_train: int
-    theta: tuple[float, float]
-    travel_mm: float
-    rig_time_s: float
-    metrics: dict[str, float] | None
-    timing: dict[str, float]
-
-    @property
-    def n_clusters(self) -> int:
-        """Clusters the press detected."""
-        return sum(o.label for o in self.observations)
-
-    def to_json(self) -> dict[str, Any]:
-        """The JSON form written to ``steps.jsonl``."""
-        out = asdict(self)
-        out["observations"] = [[o.x, o.y, o.label] for o in self.observations]
-        return out
-
-    @classmethod
-    def from_json(cls, record: Mapping[str, Any]) -> StepRecord:
-        """Read a record written by `to_json`."""
-        try:
-            return cls(
-                index=int(record["index"]),
-                phase=str(record["phase"]),
-                x=float(record["x"]),
-                y=float(record["y"]),
-                observations=tuple(
-                    Observation(float(x), float(y), int(label))
-                    for x, y, label in record["observations"]
-                ),
-                n_train=int(record["n_train"]),
-                theta=(float(record["theta"][0]), float(record["theta"][1])),
-                travel_mm=float(record["travel_mm"]),
-                rig_time_s=float(record["rig_time_s"]),
-                metrics=None if record["metrics"] is None else dict(record["metrics"]),
-                timing=dict(record["timing"]),
-            )
-        except (KeyError, TypeError, ValueError, IndexError) as error:
-            raise DataError(f"malformed step record ({error!r})") from None
-
-
-@dataclass(frozen=True, eq=False)
-class MapSnapshot:
-    """Maps on the metric grid after a number of presses.
-
-    Attributes:
-        presses: Presses done.
-        probability: ``(ny, nx)`` presence probability.
-        variance: ``(ny, nx)`` latent variance.
-        height: ``(ny, nx)`` fused height map, mm.
-    """
-
-    presses: int
-    probability: np.ndarray
-    variance: np.ndarray
-    height: np.ndarray
-
-
-@dataclass(eq=False)
-class EpisodeResult:
-    """Everything an episode produced.
-
-    Attributes:
-        seed: The episode's seed.
-        policy: The policy's description.
-        budget: The budget.
-        steps: One record per press.
-        grid: The metric grid the maps live on.
-        final: The maps after the last press.
-        snapshots: Maps kept for figures, by press count.
-        baseline_ce: Cross-entropy of the base-rate map per mask (when ground truth was known).
-        truth: The ground truth used for metrics, if any.
-        X: ``(n, 2)`` final training points, mm.
-        y: ``(n,)`` final labels.
-        resumed_from: Presses replayed from the run directory (0 for a fresh run).
-        run_dir: The run directory, if one was written.
-    """
-
-    seed: int
-    policy: dict[str, Any]
-    budget: Budget
-    steps: list[StepRecord]
-    grid: Grid
-    final: MapSnapshot
-    snapshots: dict[int, MapSnapshot]
-    baseline_ce: dict[str, float] | None
-    truth: GroundTruth | None
-    X: np.ndarray
-    y: np.ndarray
-    resumed_from: int = 0
-    run_dir: Path | None = None
-
-    @property
-    def presses(self) -> np.ndarray:
-        """``(k, 2)`` where every press went, mm."""
-        return np.array([[s.x, s.y] for s in self.steps]).reshape(-1, 2)
-
-    def series(self, key: str) -> np.ndarray:
-        """A metric over the presses (NaN where it was not measured)."""
-        return np.array(
-            [np.nan if s.metrics is None else s.metrics.get(key, np.nan) for s in self.steps]
-        )
-
-    def phase_counts(self) -> dict[str, int]:
-        """Presses per phase."""
-        counts = {phase.value: 0 for phase in Phase}
-        for step in self.steps:
-            counts[step.phase] += 1
-        return counts
-
-
-OnStep = Callable[[StepRecord], None]
-
-
-class _Episode:
-    """The state of one running episode (see `run_episode`)."""
 
     def __init__(
         self,
-        rig: Rig,
-        policy: Policy,
-        seed: int,
+        workspace: Workspace,
         budget: Budget,
         settings: EpisodeSettings,
-        truth: GroundTruth | None,
+        truth: GroundTruth | None = None,
     ) -> None:
-        self.rig, self.policy, self.seed, self.budget = rig, policy, seed, budget
-        self.settings, self.truth = settings, truth
-        self.workspace = rig.workspace
-        self.grid = self.workspace.grid(settings.metric_step_mm)
-        self.candidates = Candidates(self.workspace, settings.candidate_step_mm)
+        self.workspace, self.budget, self.settings, self.truth = workspace, budget, settings, truth
+        self.grid = workspace.grid(settings.metric_step_mm)
+        if truth is not None and truth.grid.shape != self.grid.shape:
+            raise DataError(
+                f"ground truth grid {truth.grid.shape} is not the metric grid {self.grid.shape}"
+            )
+        self.candidates = Candidates(workspace, settings.candidate_step_mm)
         self.gp: LaplaceGPC = settings.gp.build()
         self.height = HeightMap(self.grid)
         self.presses: list[tuple[float, float]] = []
@@ -293,21 +178,16 @@ class _Episode:
         self.exploration_closed = False
         self.travel_mm = 0.0
         self.rig_time_s = 0.0
-        self.steps: list[StepRecord] = []
         self.snapshot_at = set(settings.snapshots or default_snapshots(budget))
         self.snapshots: dict[int, MapSnapshot] = {}
         self._maps: tuple[int, np.ndarray, np.ndarray] | None = None
-        policy_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
-        policy.reset(self.workspace, budget.prior, policy_rng)
 
-    # ------------------------------------------------------------------ schedule
-
-    def next_phase(self, state_latent: Callable[[], tuple[np.ndarray, np.ndarray]]) -> Phase | None:
+    def _next_phase(self, latent: Callable[[], tuple[np.ndarray, np.ndarray]]) -> Phase | None:
         if self.counts[Phase.PRIOR] < self.budget.prior:
             return Phase.PRIOR
         if not self.exploration_closed:
             stop = self.budget.variance_stop
-            low = stop is not None and float(np.mean(state_latent()[1])) < stop
+            low = stop is not None and float(np.mean(latent()[1])) < stop
             if self.counts[Phase.EXPLORATION] < self.budget.exploration and not low:
                 return Phase.EXPLORATION
             self.exploration_closed = True
@@ -315,29 +195,32 @@ class _Episode:
             return Phase.MAPPING
         return None
 
-    def planning_state(self) -> PlanningState | None:
+    def plan(self) -> PlanningState | None:
+        """The planning state of the next press, or None when the budget is spent."""
         state = PlanningState(
-            self.workspace, Phase.PRIOR, len(self.presses), 0,
-            np.array(self.presses).reshape(-1, 2), self.gp, self.candidates,
-        )  # fmt: skip
-        phase = self.next_phase(state.latent_on_candidates)
+            self.workspace,
+            Phase.PRIOR,
+            len(self.presses),
+            0,
+            np.array(self.presses).reshape(-1, 2),
+            self.gp,
+            self.candidates,
+        )
+        phase = self._next_phase(state.latent_on_candidates)
         if phase is None:
             return None
         state.phase, state.phase_step = phase, self.counts[phase]
         return state
 
-    # ------------------------------------------------------------------ one step
-
-    def absorb(self, x: float, y: float, observations: np.ndarray, cloud: np.ndarray) -> None:
-        """Add one press's observations and cloud, then refit the classifier."""
-        if self.presses:
-            px, py = self.presses[-1]
-            leg = math.hypot(x - px, y - py)
-        else:
-            leg = 0.0
+    def absorb(
+        self, phase: Phase, x: float, y: float, observations: np.ndarray, cloud: np.ndarray
+    ) -> None:
+        """Add one press: its (k, 3) observations (x, y, label) and cloud; refit the classifier."""
+        leg = math.hypot(x - self.presses[-1][0], y - self.presses[-1][1]) if self.presses else 0.0
         self.travel_mm += leg
         self.rig_time_s += self.settings.time_model.press_time_s(leg)
         self.presses.append((x, y))
+        self.counts[phase] += 1
         self.candidates.mark_pressed(x, y)
         for ox, oy, label in observations:
             self.obs_x.append((float(ox), float(oy)))
@@ -347,14 +230,15 @@ class _Episode:
         self._maps = None
 
     def maps(self) -> tuple[np.ndarray, np.ndarray]:
-        """Probability and variance on the metric grid for the current fit (cached)."""
+        """Probability and latent variance on the metric grid for the current fit (cached)."""
         n = len(self.presses)
         if self._maps is None or self._maps[0] != n:
             mean, var = self.gp.latent_grid(self.grid)
             self._maps = (n, probit_average(mean, var), var)
         return self._maps[1], self._maps[2]
 
-    def measure(self, last: bool) -> dict[str, float] | None:
+    def measure(self, last: bool = True) -> dict[str, float] | None:
+        """Metrics against the ground truth, when known and due (every ``metrics_every``)."""
         n = len(self.presses)
         if self.truth is None or not (last or n % self.settings.metrics_every == 0):
             return None
@@ -365,13 +249,26 @@ class _Episode:
         return metrics
 
     def keep_snapshot(self) -> None:
+        """Keep the maps if the press count is one of the snapshot counts."""
         n = len(self.presses)
         if n in self.snapshot_at:
             probability, variance = self.maps()
             self.snapshots[n] = MapSnapshot(
-                n, probability.astype(np.float32), variance.astype(np.float32),
+                n,
+                probability.astype(np.float32),
+                variance.astype(np.float32),
                 self.height.height.copy(),
-            )  # fmt: skip
+            )
+
+    def snapshot(self) -> MapSnapshot:
+        """The maps after the presses so far."""
+        probability, variance = self.maps()
+        return MapSnapshot(
+            len(self.presses),
+            probability.astype(np.float32),
+            variance.astype(np.float32),
+            self.height.height.copy(),
+        )
 
 
 def run_episode(
@@ -414,25 +311,30 @@ def run_episode(
     settings = settings or EpisodeSettings()
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
-    seed = int(seed)
-    truth = ground_truth if ground_truth is not None else _rig_truth(rig, settings)
-    episode = _Episode(rig, policy, seed, budget, settings, truth)
-    if truth is not None and truth.grid.shape != episode.grid.shape:
-        raise DataError(
-            f"ground truth grid {truth.grid.shape} is not the metric grid {episode.grid.shape}"
-        )
     if resume and run_dir is None:
         raise ConfigurationError("resume needs the run directory to resume")
+    seed = int(seed)
+    truth = ground_truth if ground_truth is not None else _rig_truth(rig, settings)
+    episode = Episode(rig.workspace, budget, settings, truth)
+    policy.reset(rig.workspace, budget.prior, policy_generator(seed))
     config = _run_config(rig, policy, seed, budget, settings, truth is not None)
     run, stored, replay = _open_run(run_dir, config, resume)
+    if run is not None and truth is not None:
+        run.write_arrays("truth", truth_arrays(truth))
+    runner = _Runner(rig, policy, episode, run, stored, replay, on_step)
     started = time.perf_counter()
-    state = episode.planning_state()
+    state = episode.plan()
     while state is not None:
-        state = _step(episode, state, run, stored, replay, on_step)
-    result = _result(episode, run, replay)
+        state = runner.step(state)
+    result = EpisodeResult.from_episode(episode, seed, policy, runner.steps, replay, run)
     if run is not None:
-        _write_final(run, result, time.perf_counter() - started)
+        write_result(run, result, time.perf_counter() - started)
     return result
+
+
+def policy_generator(seed: int) -> np.random.Generator:
+    """The random generator an episode of ``seed`` hands its policy."""
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
 
 
 def _rig_truth(rig: Rig, settings: EpisodeSettings) -> GroundTruth | None:
@@ -487,8 +389,11 @@ def _open_run(
     if steps.damaged_line is not None:
         log.warning(
             "%s:%d: %s; keeping the %d records before it",
-            run.steps_path, steps.damaged_line, steps.reason, len(steps.records),
-        )  # fmt: skip
+            run.steps_path,
+            steps.damaged_line,
+            steps.reason,
+            len(steps.records),
+        )
     replay = run.readable_touches()
     stored = steps.records[:replay]
     run.rewrite_steps(stored)
@@ -496,201 +401,77 @@ def _open_run(
     return run, stored, replay
 
 
-def _step(
-    episode: _Episode,
-    state: PlanningState,
-    run: RunDirectory | None,
-    stored: list[dict[str, Any]],
-    replay: int,
-    on_step: OnStep | None,
-) -> PlanningState | None:
-    """Carry out the press ``state`` plans; return the plan of the next one (None at the end)."""
-    index = state.step
-    timing: dict[str, float] = {}
-    clock = time.perf_counter()
-    x, y = episode.policy.choose(state)
-    episode.workspace.check(x, y)
-    timing["plan_s"] = _lap(clock)
-    if index < replay:
-        assert run is not None
-        recorded = run.read_touch(index)
+@dataclass
+class _Runner:
+    """Carries out an episode's presses against a rig, or replays them from a run directory."""
+
+    rig: Rig
+    policy: Policy
+    episode: Episode
+    run: RunDirectory | None
+    stored: list[dict[str, Any]]
+    replay: int
+    on_step: OnStep | None
+    steps: list[StepRecord] = field(default_factory=list)
+
+    def step(self, state: PlanningState) -> PlanningState | None:
+        """Carry out the press ``state`` plans; return the next plan (None at the end)."""
+        index, episode = state.step, self.episode
+        timing: dict[str, float] = {}
+        clock = time.perf_counter()
+        x, y = self.policy.choose(state)
+        episode.workspace.check(x, y)
+        timing["plan_s"] = _lap(clock)
+        if index < self.replay:
+            observations, cloud = self._recorded(index, x, y)
+        else:
+            observations, cloud = self._press(index, x, y, timing)
+        clock = time.perf_counter()
+        episode.absorb(state.phase, x, y, observations, cloud)
+        timing["fit_s"] = _lap(clock)
+        next_state = episode.plan()
+        if index < len(self.stored):
+            record = StepRecord.from_json(self.stored[index])
+        else:
+            clock = time.perf_counter()
+            metrics = episode.measure(last=next_state is None)
+            timing["metrics_s"] = _lap(clock)
+            record = StepRecord.after(
+                episode, index, state.phase, x, y, observations, metrics, timing
+            )
+            if self.run is not None:
+                self.run.append_step(record.to_json())
+        episode.keep_snapshot()
+        self.steps.append(record)
+        if self.on_step is not None:
+            self.on_step(record)
+        return next_state
+
+    def _recorded(self, index: int, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+        assert self.run is not None
+        recorded = self.run.read_touch(index)
         if math.hypot(recorded.x - x, recorded.y - y) > _SAME_POINT_MM:
             raise DataError(
-                f"{run.touch_path(index)}: recorded press at ({recorded.x:.3f}, {recorded.y:.3f}) "
-                f"mm, but this episode chooses ({x:.3f}, {y:.3f}); the run directory does not "
-                "belong to this configuration"
+                f"{self.run.touch_path(index)}: recorded press at ({recorded.x:.3f}, "
+                f"{recorded.y:.3f}) mm, but this episode chooses ({x:.3f}, {y:.3f}); the run "
+                "directory does not belong to this configuration"
             )
-        observations, cloud = recorded.observations, recorded.cloud
-    else:
+        return recorded.observations, recorded.cloud
+
+    def _press(
+        self, index: int, x: float, y: float, timing: dict[str, float]
+    ) -> tuple[np.ndarray, np.ndarray]:
         clock = time.perf_counter()
-        touch = episode.rig.press(x, y)
+        touch = self.rig.press(x, y)
         timing["press_s"] = _lap(clock)
         clock = time.perf_counter()
-        perception = perceive(touch, episode.settings.perception)
-        observations = np.array([[o.x, o.y, o.label] for o in perception.observations])
-        cloud = perception.cloud
+        perception = perceive(touch, self.episode.settings.perception)
         timing["perceive_s"] = _lap(clock)
-        if run is not None:
-            run.write_touch(index, touch, perception, episode.settings.save_images)
-    clock = time.perf_counter()
-    episode.absorb(x, y, observations, cloud)
-    episode.counts[state.phase] += 1
-    timing["fit_s"] = _lap(clock)
-    next_state = episode.planning_state()
-    last = next_state is None
-    if index < len(stored):
-        record = StepRecord.from_json(stored[index])
-    else:
-        clock = time.perf_counter()
-        metrics = episode.measure(last)
-        timing["metrics_s"] = _lap(clock)
-        record = StepRecord(
-            index, state.phase.value, x, y,
-            tuple(Observation(float(a), float(b), int(c)) for a, b, c in observations),
-            episode.gp.n, episode.gp.theta, episode.travel_mm, episode.rig_time_s,
-            metrics, timing,
-        )  # fmt: skip
-        if run is not None:
-            run.append_step(record.to_json())
-    episode.keep_snapshot()
-    episode.steps.append(record)
-    if on_step is not None:
-        on_step(record)
-    return next_state
+        if self.run is not None:
+            self.run.write_touch(index, touch, perception, self.episode.settings.save_images)
+        observations = np.array([[o.x, o.y, o.label] for o in perception.observations])
+        return observations, perception.cloud
 
 
 def _lap(start: float) -> float:
     return time.perf_counter() - start
-
-
-def _result(episode: _Episode, run: RunDirectory | None, replay: int) -> EpisodeResult:
-    probability, variance = episode.maps()
-    final = MapSnapshot(
-        len(episode.presses), probability.astype(np.float32), variance.astype(np.float32),
-        episode.height.height.copy(),
-    )  # fmt: skip
-    truth = episode.truth
-    baseline = (
-        None
-        if truth is None
-        else {name: base_rate_cross_entropy(truth.mask(name)) for name in GroundTruth.MASKS}
-    )
-    return EpisodeResult(
-        seed=episode.seed,
-        policy=episode.policy.describe(),
-        budget=episode.budget,
-        steps=episode.steps,
-        grid=episode.grid,
-        final=final,
-        snapshots=dict(sorted(episode.snapshots.items())),
-        baseline_ce=baseline,
-        truth=truth,
-        X=np.array(episode.obs_x).reshape(-1, 2),
-        y=np.array(episode.obs_y, dtype=int),
-        resumed_from=replay,
-        run_dir=None if run is None else run.path,
-    )
-
-
-def _write_final(run: RunDirectory, result: EpisodeResult, wall_s: float) -> None:
-    """Write the final maps, the snapshots, the topography and a summary."""
-    run.write_arrays("maps", _map_arrays(result.final, result.grid))
-    snapshot_arrays: dict[str, np.ndarray] = {}
-    for count, snap in result.snapshots.items():
-        for name in ("probability", "variance", "height"):
-            snapshot_arrays[f"{name}_{count:05d}"] = getattr(snap, name)
-    run.write_arrays("snapshots", snapshot_arrays)
-    run.write_arrays("training", {"X": result.X, "y": result.y})
-    height = HeightMap(result.grid)
-    height.height = result.final.height
-    height.to_ply(run.path / "topography.ply")
-    last = result.steps[-1] if result.steps else None
-    run.write_json(
-        "result",
-        {
-            "complete": True,
-            "presses": len(result.steps),
-            "phases": result.phase_counts(),
-            "final_metrics": None if last is None else last.metrics,
-            "baseline_ce": result.baseline_ce,
-            "theta": None if last is None else list(last.theta),
-            "resumed_from": result.resumed_from,
-            "wall_time_s": wall_s,
-        },
-    )
-
-
-def _map_arrays(snapshot: MapSnapshot, grid: Grid) -> dict[str, np.ndarray]:
-    return {
-        "xs": grid.xs,
-        "ys": grid.ys,
-        "probability": snapshot.probability,
-        "variance": snapshot.variance,
-        "height": snapshot.height,
-        "presses": np.array(snapshot.presses),
-    }
-
-
-def load_result(path: str | Path) -> EpisodeResult:
-    """Read an episode back from its run directory (complete or not) without running anything.
-
-    An unfinished run gives its steps so far; its maps are those of the last snapshot written,
-    or empty maps when the episode never finished.
-    """
-    run = RunDirectory.open(path)
-    steps_log = run.read_steps()
-    if steps_log.damaged_line is not None:
-        log.warning("%s:%d: %s", run.steps_path, steps_log.damaged_line, steps_log.reason)
-    steps = [StepRecord.from_json(r) for r in steps_log.records]
-    budget = Budget(**run.config["budget"])
-    complete = (run.path / "maps.npz").is_file()
-    if complete:
-        maps = run.read_arrays("maps")
-        grid = Grid(maps["xs"], maps["ys"])
-        final = MapSnapshot(
-            int(maps["presses"]), maps["probability"], maps["variance"], maps["height"]
-        )
-        snapshots = _read_snapshots(run)
-        training = run.read_arrays("training")
-        X, y = training["X"], training["y"]
-        summary = run.read_json("result")
-        baseline = summary.get("baseline_ce")
-        resumed = int(summary.get("resumed_from", 0))
-    else:
-        workspace = run.config["workspace"]
-        step = float(run.config["settings"]["metric_step_mm"])
-        grid = Workspace(**workspace).grid(step)
-        empty = np.zeros(grid.shape, dtype=np.float32)
-        final = MapSnapshot(len(steps), empty, empty, empty)
-        snapshots, baseline, resumed = {}, None, 0
-        X = np.array([[o.x, o.y] for s in steps for o in s.observations]).reshape(-1, 2)
-        y = np.array([o.label for s in steps for o in s.observations], dtype=int)
-    return EpisodeResult(
-        seed=int(run.config["seed"]),
-        policy=dict(run.config["policy"]),
-        budget=budget,
-        steps=steps,
-        grid=grid,
-        final=final,
-        snapshots=snapshots,
-        baseline_ce=baseline,
-        truth=None,
-        X=X,
-        y=y,
-        resumed_from=resumed,
-        run_dir=run.path,
-    )
-
-
-def _read_snapshots(run: RunDirectory) -> dict[int, MapSnapshot]:
-    arrays = run.read_arrays("snapshots")
-    counts = sorted({int(name.rsplit("_", 1)[1]) for name in arrays})
-    return {
-        c: MapSnapshot(
-            c,
-            arrays[f"probability_{c:05d}"],
-            arrays[f"variance_{c:05d}"],
-            arrays[f"height_{c:05d}"],
-        )
-        for c in counts
-    }

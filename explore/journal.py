@@ -260,9 +260,19 @@ class RunDirectory:
         reference = arrays.get("reference", self._reference if depth is not None else None)
         valid = arrays.get("valid", self._valid if depth is not None else None)
         return RecordedTouch(
-            index, x, y, observations, cloud, depth, reference, valid,
-            mm_per_px, rotation, press_depth, meta,
-        )  # fmt: skip
+            index,
+            x,
+            y,
+            observations,
+            cloud,
+            depth,
+            reference,
+            valid,
+            mm_per_px,
+            rotation,
+            press_depth,
+            meta,
+        )
 
     def readable_touches(self) -> int:
         """Number of consecutive readable presses from press 0 (damaged ones are reported)."""

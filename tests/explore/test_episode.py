@@ -234,4 +234,23 @@ def test_load_result_reads_back_what_the_run_wrote(tmp_path):
     np.testing.assert_array_equal(loaded.final.probability, result.final.probability)
     assert sorted(loaded.snapshots) == sorted(result.snapshots)
     assert loaded.baseline_ce == result.baseline_ce
+    np.testing.assert_array_equal(loaded.truth.clusters, result.truth.clusters)
+    np.testing.assert_array_equal(loaded.truth.height, result.truth.height)
     assert (run_dir / "topography.ply").is_file()
+
+
+def test_load_result_of_an_unfinished_run_gives_its_steps(tmp_path):
+    run_dir = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        run_episode(
+            _rig(),
+            RandomPolicy(),
+            seed=0,
+            budget=SMALL,
+            settings=FAST,
+            run_dir=run_dir,
+            on_step=_interrupt_after(5),
+        )
+    loaded = load_result(run_dir)
+    assert len(loaded.steps) == 5 and loaded.truth is not None
+    assert loaded.final.probability.shape == loaded.grid.shape
