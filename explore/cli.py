@@ -17,8 +17,20 @@ import numpy as np
 from explore import __version__
 from explore.episode import Budget, EpisodeResult, EpisodeSettings, StepRecord, run_episode
 from explore.errors import ConfigurationError, PalpateError
+from explore.experiment import (
+    EpisodeSpec,
+    EpisodeSummary,
+    PolicySpec,
+    SweepPlan,
+    SweepResult,
+    is_run_directory,
+    load_sweep,
+    run_sweep,
+)
 from explore.perception import PerceptionParams
 from explore.policies import Policy, ProposedPolicy, RandomPolicy
+from explore.results import load_result
+from explore.rig import Rig
 
 log = logging.getLogger("palpate")
 
@@ -339,6 +351,170 @@ def _run(args: argparse.Namespace) -> int:
 
 
 _SUBCOMMANDS.append(_add_run)
+
+
+# --- palpate bench | report (sweeps of policies over configurations and seeds) -----------------
+
+
+def sim_rig(spec: EpisodeSpec) -> Rig:
+    """The rig factory of simulated sweeps (module level, so worker processes can unpickle it)."""
+    from sim import SimRig
+    from sim.plate import BeadConfiguration
+
+    return SimRig(BeadConfiguration.parse(spec.plate, path=spec.configuration), seed=spec.seed)
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    bench = sub.add_parser(
+        "bench",
+        help="benchmark policies against random over configurations and seeds",
+        description="Run every (configuration, policy, seed) episode in the testbed, stream the "
+        "results into a sweep directory (rerun to resume), print the table and draw the "
+        "paper's figures.",
+    )
+    bench.add_argument(
+        "--configs",
+        metavar="C[,C]",
+        help="bundled names or plate files (default: the ten bundled configurations)",
+    )
+    bench.add_argument("--seeds", type=int, default=3, metavar="N", help="seeds 0..N-1 (3)")
+    bench.add_argument("--policies", default="proposed,random", metavar="P[,P]")
+    bench.add_argument(
+        "--quick",
+        action="store_true",
+        help="a first look: 3 configurations, 1 seed, budget 8,16,32",
+    )
+    bench.add_argument("--out", default="runs/bench", metavar="DIR", help="sweep directory")
+    bench.add_argument(
+        "--workers", type=int, metavar="N", help="worker processes (default: one per CPU)"
+    )
+    bench.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="Dask scheduler to run on (default: $DASK_SCHEDULER_ADDRESS, else local processes)",
+    )
+    bench.add_argument("--inline", action="store_true", help="run in this process (debugging)")
+    bench.add_argument("--no-figures", action="store_true", help="print the table only")
+    _add_episode_options(bench)
+    bench.set_defaults(handler=_bench)
+
+
+def _bench_plan(args: argparse.Namespace) -> SweepPlan:
+    from sim.plate import BeadConfiguration, bundled_configurations
+
+    if args.configs:
+        paths = [_configuration_path(c.strip()) for c in args.configs.split(",") if c.strip()]
+    else:
+        paths = bundled_configurations()
+    seeds = args.seeds
+    budget = _budget(args.budget, args.variance_stop)
+    if args.quick:
+        paths, seeds = paths[:3], 1
+        budget = Budget(8, 16, 32, args.variance_stop)
+    if seeds < 1:
+        raise ConfigurationError(f"--seeds must be at least 1, got {seeds}")
+    plates = {}
+    for path in paths:
+        plates[path.stem] = path.read_text()
+        BeadConfiguration.parse(plates[path.stem], path=path)  # fail here, not in a worker
+    policies = [
+        PolicySpec(name.strip(), prior=args.prior, rule=args.rule)
+        for name in args.policies.split(",")
+        if name.strip()
+    ]
+    return SweepPlan(plates, policies, range(seeds), budget, _settings(args, save_images=False))
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import os
+
+    from tqdm import tqdm
+
+    plan = _bench_plan(args)
+    scheduler = args.scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+    engine = "inline" if args.inline else ("dask" if scheduler else "process")
+    specs = plan.specs()
+    print(
+        f"{len(specs)} episodes ({len(plan.configurations)} configurations x "
+        f"{len(plan.policies)} policies x {len(plan.seeds)} seeds), budget "
+        f"{plan.budget.prior}+{plan.budget.exploration}+{plan.budget.mapping}, engine {engine}; "
+        f"sweep in {args.out}"
+    )
+    bar = tqdm(total=len(specs), unit="episode", file=sys.stderr, disable=None, leave=False)
+
+    def on_episode(summary: EpisodeSummary, done: int, total: int) -> None:
+        bar.n = done
+        bar.set_postfix_str(summary.key, refresh=True)
+
+    try:
+        result = run_sweep(
+            plan,
+            args.out,
+            sim_rig,
+            engine=engine,
+            workers=args.workers,
+            scheduler=scheduler,
+            on_episode=on_episode,
+        )
+    finally:
+        bar.close()
+    print(f"wall time {result.wall_s:.1f} s")
+    return _report(result, Path(args.out), figures=not args.no_figures)
+
+
+def _report(result: SweepResult, directory: Path, figures: bool) -> int:
+    from explore.report import summary_table, time_table
+
+    print(summary_table(result))
+    print()
+    print(time_table(result))
+    if figures and result.summaries:
+        from explore.figures import write_figures
+
+        examples = _examples(result)
+        paths = write_figures(result, examples, directory / "figures")
+        print(f"figures: {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def _examples(result: SweepResult) -> dict[str, EpisodeResult]:
+    """The episode per policy whose maps the figures show: first configuration, first seed."""
+    if is_run_directory(result.directory):
+        return {result.summaries[0].policy: load_result(result.directory)}
+    first = result.summaries[0].configuration
+    seed = min(s.seed for s in result.summaries if s.configuration == first)
+    return {
+        s.policy: load_result(result.directory / "episodes" / s.key)
+        for s in result.summaries
+        if s.configuration == first and s.seed == seed
+    }
+
+
+def _add_report(sub: argparse._SubParsersAction) -> None:
+    report = sub.add_parser(
+        "report",
+        help="table and figures from a run or sweep directory",
+        description="Print the comparison table and draw the paper's figures from a run "
+        "directory (palpate run) or a sweep directory (palpate bench); nothing is rerun.",
+    )
+    report.add_argument("directory", metavar="DIR")
+    report.add_argument("--no-figures", action="store_true", help="print the table only")
+    report.set_defaults(handler=_report_command)
+
+
+def _report_command(args: argparse.Namespace) -> int:
+    directory = Path(args.directory)
+    if is_run_directory(directory):
+        run = load_result(directory)
+        name = run.policy.get("name", "run")
+        summary = EpisodeSummary.from_result(run, directory.name, directory.name, name, 0.0)
+        result = SweepResult(directory, [summary])
+    else:
+        result = load_sweep(directory)
+    return _report(result, directory, figures=not args.no_figures)
+
+
+_SUBCOMMANDS.extend([_add_bench, _add_report])
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -121,3 +121,8 @@ def hole(row: int, col: int) -> tuple[float, float]:
 
 
 __all__ = ["DiscRig", "cluster_centres", "hole", "math"]
+
+
+def disc_rig_factory(spec) -> DiscRig:
+    """Rig factory for sweeps: the spec's plate text is the seed of the bead layout."""
+    return DiscRig(cluster_centres(seed=int(spec.plate)), noise_mm=0.2, seed=spec.seed)

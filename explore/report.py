@@ -1,0 +1,108 @@
+"""Tables of a sweep or a run: mean and std of the paper's metrics at the paper's sample counts.
+
+Cross-entropy and uncertainty after 0, 8, 16, 32, 64 samples past the prior, MSE after 16, 32,
+64, 128 mapping samples, each cross-entropy beside the base-rate map's, and the time split.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from explore.experiment import EpisodeSummary, SweepResult
+
+__all__ = ["EXPLORATION_MARKS", "MAPPING_MARKS", "mark_index", "summary_table", "time_table"]
+
+EXPLORATION_MARKS = (0, 8, 16, 32, 64)
+MAPPING_MARKS = (16, 32, 64, 128)
+
+
+def mark_index(summary: EpisodeSummary, after: str, k: int) -> int | None:
+    """Press index ``k`` samples past the prior or the exploration (None past the end).
+
+    Args:
+        summary: The episode.
+        after: ``"prior"`` or ``"exploration"``.
+        k: Samples past the end of that phase; 0 is the state at its end.
+    """
+    phases = summary.phases
+    if after == "prior":
+        start = phases.count("prior")
+    else:
+        start = phases.count("prior") + phases.count("exploration")
+    index = start + k - 1
+    return index if 0 <= index < len(phases) else None
+
+
+def _values(summaries: Sequence[EpisodeSummary], metric: str, after: str, k: int) -> np.ndarray:
+    values = []
+    for s in summaries:
+        index = mark_index(s, after, k)
+        if index is not None and not math.isnan(s.series[metric][index]):
+            values.append(s.series[metric][index])
+    return np.array(values)
+
+
+def _cell(values: np.ndarray, digits: int = 3) -> str:
+    if values.size == 0:
+        return "-"
+    if values.size == 1:
+        return f"{values[0]:.{digits}f}"
+    return f"{values.mean():.{digits}f} ± {values.std(ddof=1):.{digits}f}"
+
+
+def _block(
+    result: SweepResult, title: str, metric: str, after: str, marks: Sequence[int], digits: int
+) -> list[str]:
+    label = "prior" if after == "prior" else "exploration"
+    header = [f"{'policy':<12}"] + [f"{f'+{k}':>17}" for k in marks]
+    lines = [f"{title} (samples past the {label})", "".join(header)]
+    for policy in result.policies():
+        chosen = [s for s in result.summaries if s.policy == policy]
+        cells = [f"{_cell(_values(chosen, metric, after, k), digits):>17}" for k in marks]
+        lines.append(f"{policy:<12}" + "".join(cells))
+    return lines
+
+
+def summary_table(result: SweepResult) -> str:
+    """The comparison table of a sweep (or of one run, without the std)."""
+    if not result.summaries:
+        return "no finished episodes"
+    episodes = len(result.summaries)
+    configs = len({s.configuration for s in result.summaries})
+    blocks = []
+    for mask in ("clusters", "beads"):
+        base = np.array([s.baseline_ce[mask] for s in result.summaries if s.baseline_ce])
+        title = f"Cross-entropy, {mask} mask (base-rate map {_cell(base)})"
+        blocks.append((title, f"ce_{mask}", "prior", EXPLORATION_MARKS, 3))
+    blocks += [
+        ("IoU of p > 0.5, clusters mask", "iou_clusters", "prior", EXPLORATION_MARKS, 3),
+        ("Max latent variance", "var_max", "prior", EXPLORATION_MARKS, 2),
+        ("Mean latent variance", "var_mean", "prior", EXPLORATION_MARKS, 2),
+        ("Height MSE, mm^2", "mse_height", "exploration", MAPPING_MARKS, 3),
+    ]
+    lines = [f"{episodes} episodes over {configs} configurations; mean ± std over episodes"]
+    for block in blocks:
+        lines += ["", *_block(result, *block)]
+    return "\n".join(lines)
+
+
+def time_table(result: SweepResult) -> str:
+    """Where the time went: simulation (press), perception, GP (fit + plan) and metrics."""
+    timing = result.timing()
+    total = sum(timing.values()) or 1.0
+    parts = {
+        "simulation (press)": timing["press_s"],
+        "perception": timing["perceive_s"],
+        "GP refit": timing["fit_s"],
+        "planning": timing["plan_s"],
+        "metrics": timing["metrics_s"],
+    }
+    lines = [f"{'stage':<20} {'total s':>9} {'share':>7}"]
+    for name, seconds in parts.items():
+        lines.append(f"{name:<20} {seconds:>9.1f} {seconds / total:>7.1%}")
+    episode_wall = sum(s.wall_s for s in result.summaries)
+    lines.append(f"{'episodes (sum)':<20} {episode_wall:>9.1f}")
+    return "\n".join(lines)

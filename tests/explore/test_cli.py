@@ -1,0 +1,101 @@
+"""The palpate CLI end to end on the MuJoCo testbed (tiny budgets)."""
+
+import json
+
+import pytest
+
+from explore.cli import main
+
+
+def _run(capsys, *argv):
+    status = main(list(argv))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_run_compares_policies_and_writes_run_directories(tmp_path, capsys):
+    out_dir = tmp_path / "demo"
+    status, out, err = _run(
+        capsys,
+        "run",
+        "--config",
+        "c02",
+        "--policy",
+        "proposed,random",
+        "--budget",
+        "4,3,3",
+        "--out",
+        str(out_dir),
+        "--no-images",
+    )
+    assert status == 0, err
+    assert "proposed" in out and "random" in out and "base-rate map" in out
+    for policy in ("proposed", "random"):
+        steps = (out_dir / policy / "steps.jsonl").read_text().splitlines()
+        assert len(steps) == 10
+        assert json.loads(steps[-1])["metrics"]["ce_clusters"] > 0
+    # Rerunning into the same directory is refused; --resume finishes (here: replays) it.
+    status, _, err = _run(
+        capsys, "run", "--config", "c02", "--budget", "4,3,3", "--out", str(out_dir / "proposed")
+    )
+    assert status == 2 and "already holds a run" in err and err.count("\n") == 1
+    status, out, _ = _run(
+        capsys,
+        "run",
+        "--config",
+        "c02",
+        "--budget",
+        "4,3,3",
+        "--out",
+        str(out_dir / "proposed"),
+        "--resume",
+    )
+    assert status == 0 and "10 presses" in out
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["run", "--config", "nope"], "no plate file 'nope'"),
+        (["run", "--budget", "8,16"], "--budget takes PRIOR,EXPLORATION,MAPPING"),
+        (["run", "--policy", "greedy"], "unknown policy 'greedy'"),
+        (["run", "--rule", "best"], "unknown selection rule 'best'"),
+        (["run", "--seed", "-3"], "seed must be a non-negative integer"),
+        (["report", "/no/such/dir"], "is not a sweep directory"),
+    ],
+)
+def test_bad_input_prints_one_line_and_exits_non_zero(capsys, tmp_path, argv, message):
+    status, _, err = _run(
+        capsys, *argv, *(["--out", str(tmp_path / "x")] if argv[0] == "run" else [])
+    )
+    assert status == 2
+    assert err.startswith("palpate: error: ") and message in err and err.count("\n") == 1
+
+
+def test_bench_then_report_give_the_same_table(tmp_path, capsys):
+    sweep = tmp_path / "sweep"
+    status, out, err = _run(
+        capsys,
+        "bench",
+        "--configs",
+        "c01,c03",
+        "--seeds",
+        "1",
+        "--budget",
+        "8,4,4",
+        "--inline",
+        "--out",
+        str(sweep),
+    )
+    assert status == 0, err
+    assert "4 episodes" in out and "Cross-entropy, clusters mask" in out
+    assert (sweep / "figures" / "fig5a_cross_entropy.png").is_file()
+    assert (sweep / "figures" / "fig8_topography_random.png").is_file()
+    table = out[out.index("4 episodes over") : out.index("stage")]
+    status, again, _ = _run(capsys, "report", str(sweep), "--no-figures")
+    assert status == 0 and table in again
+    # A run directory reports too.
+    status, out, _ = _run(
+        capsys, "report", str(sweep / "episodes" / "c01" / "proposed" / "s0"), "--no-figures"
+    )
+    assert status == 0 and "1 episodes over 1 configurations" in out
