@@ -1,0 +1,210 @@
+"""Reproduce the paper's comparison: proposed policy against random over the ten configurations.
+
+Runs the sweep (10 configurations x 2 policies x SEEDS seeds, budget 8 + 16 + 128, metrics at
+every press on the 0.5 mm grid), checks the paper's claims, times a worker-scaling subset, and
+writes BENCHMARKS.md with the table, the figures, the machine and the wall time.
+
+    python benchmarks/paper.py [--seeds 3] [--workers 2] [--out runs/paper]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+from explore.cli import sim_rig
+from explore.episode import Budget, EpisodeSettings
+from explore.experiment import PolicySpec, SweepPlan, SweepResult, run_sweep
+from explore.figures import write_figures
+from explore.report import summary_table, time_table
+from explore.results import load_result
+from sim.plate import bundled_configurations
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ROOT / "benchmarks" / "figures"
+
+
+def plan(seeds: int, configurations: int = 10) -> SweepPlan:
+    plates = {p.stem: p.read_text() for p in bundled_configurations()[:configurations]}
+    return SweepPlan(
+        plates,
+        [PolicySpec("proposed"), PolicySpec("random")],
+        range(seeds),
+        Budget(),
+        EpisodeSettings(save_images=False),
+    )
+
+
+def knee(curve: np.ndarray) -> int:
+    """Kneedle: the sample farthest below the chord of the normalized decreasing curve."""
+    k = np.arange(curve.size, dtype=float)
+    span = curve.max() - curve.min()
+    y = (curve - curve.min()) / (span if span > 0 else 1.0)
+    x = k / k[-1]
+    chord = y[0] + (y[-1] - y[0]) * x
+    return int(np.argmax(chord - y))
+
+
+def claims(result: SweepResult) -> list[str]:
+    """Check the paper's three claims on the sweep; one line of evidence each."""
+    prior = result.summaries[0].phases.count("prior")
+    explored = prior + result.summaries[0].phases.count("exploration")
+    ce = result.curves("ce_clusters")
+    mse = result.curves("mse_height")
+    window = slice(prior, prior + 16)  # samples +1 .. +16 after the prior
+    mean_p, mean_r = (np.nanmean(ce[p][:, window], axis=0) for p in ("proposed", "random"))
+    std_p, std_r = (np.nanstd(ce[p][:, window], axis=0, ddof=1) for p in ("proposed", "random"))
+    lower = int(np.sum(mean_p < mean_r))
+    tighter = int(np.sum(std_p < std_r))
+    curve = np.nanmean(ce["proposed"][:, prior - 1 : prior + 64], axis=0)
+    knee_at = knee(curve)
+    m_p = np.nanmean(mse["proposed"][:, explored:], axis=0)
+    m_r = np.nanmean(mse["random"][:, explored:], axis=0)
+    mapping_lower = int(np.sum(m_p < m_r))
+
+    def verdict(ok: bool) -> str:
+        return "holds" if ok else "does not hold"
+
+    return [
+        f"- Lower CE than random in the first 16 samples after the prior: "
+        f"{verdict(lower >= 14)} (lower mean at {lower} of 16 samples; at +16 "
+        f"{mean_p[-1]:.3f} against {mean_r[-1]:.3f}).",
+        f"- With a smaller std: {verdict(tighter >= 12)} (smaller at {tighter} of 16 samples; "
+        f"at +16 {std_p[-1]:.3f} against {std_r[-1]:.3f}).",
+        f"- A knee near 14-16 samples: {verdict(10 <= knee_at <= 20)} (knee of the proposed "
+        f"policy's mean CE over +0..+64 at +{knee_at}, by the Kneedle rule).",
+        f"- Lower MSE throughout mapping: {verdict(mapping_lower == m_p.size)} (lower mean at "
+        f"{mapping_lower} of {m_p.size} mapping samples; at the end {m_p[-1]:.3f} against "
+        f"{m_r[-1]:.3f} mm^2).",
+    ]
+
+
+def scaling(out: Path, configurations: int) -> list[tuple[int, float]]:
+    """Wall time of the same small sweep with 1 and 2 worker processes."""
+    rows = []
+    for workers in (1, 2):
+        directory = out / f"scaling-{workers}"
+        shutil.rmtree(directory, ignore_errors=True)
+        started = time.perf_counter()
+        run_sweep(plan(1, configurations), directory, sim_rig, workers=workers)
+        rows.append((workers, time.perf_counter() - started))
+    return rows
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+        cpu = next(line.split(":", 1)[1].strip() for line in lines if "model name" in line)
+    except (OSError, StopIteration):
+        pass
+    import mujoco
+
+    return (
+        f"{cpu}, {os.cpu_count()} CPUs; Python {platform.python_version()}, numpy "
+        f"{np.__version__}, mujoco {mujoco.__version__}; {platform.platform()}"
+    )
+
+
+def commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=ROOT / "runs" / "paper")
+    parser.add_argument("--scaling-configs", type=int, default=4)
+    parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
+    args = parser.parse_args()
+
+    started = time.perf_counter()
+    result = run_sweep(plan(args.seeds), args.out / "sweep", sim_rig, workers=args.workers)
+    wall = time.perf_counter() - started
+    table, times = summary_table(result), time_table(result)
+    print(table, times, sep="\n\n")
+    first = result.summaries[0]
+    examples = {
+        s.policy: load_result(result.directory / "episodes" / s.key)
+        for s in result.summaries
+        if s.configuration == first.configuration and s.seed == first.seed
+    }
+    figures = write_figures(result, examples, FIGURES)
+    evidence = claims(result)
+    print("\n".join(evidence))
+    rows = scaling(args.out, args.scaling_configs)
+    per_episode = np.mean([s.wall_s for s in result.summaries])
+    lines = [
+        f"Written by `benchmarks/paper.py` at commit `{commit()}` on {time.strftime('%Y-%m-%d')}.",
+        "",
+        f"Machine: {machine()}.",
+        "",
+        f"## The paper's comparison ({len(result.summaries)} episodes)",
+        "",
+        f"{len(result.summaries)} episodes: 10 bundled configurations x 2 policies x "
+        f"{args.seeds} seeds, budget 8 + 16 + 128, metrics after every press on the 0.5 mm "
+        f"grid. Wall time {wall:.0f} s with {args.workers} worker processes "
+        f"({per_episode:.1f} s per episode on one core).",
+        "",
+        "```",
+        table,
+        "```",
+        "",
+        "Time by stage, summed over the episodes:",
+        "",
+        "```",
+        times,
+        "```",
+        "",
+        "Scaling: the same sweep of "
+        f"{args.scaling_configs} configurations x 2 policies x 1 seed (152 presses each):",
+        "",
+        "| workers | wall s | speed-up |",
+        "|---|---|---|",
+        *(f"| {w} | {s:.1f} | {rows[0][1] / s:.2f} |" for w, s in rows),
+        "",
+        "## The paper's claims here",
+        "",
+        *evidence,
+        "",
+        "## Figures",
+        "",
+        *(f"![{p.stem}](benchmarks/figures/{p.name})" for p in figures),
+        "",
+    ]
+    write_generated(args.markdown, "\n".join(lines))
+    print(f"wrote {args.markdown}")
+
+
+START, END = "<!-- generated by benchmarks/paper.py: start -->", "<!-- generated: end -->"
+
+
+def write_generated(path: Path, generated: str) -> None:
+    """Replace the generated part of ``path``, keeping what people wrote around it."""
+    text = path.read_text() if path.is_file() else f"{START}\n{END}\n"
+    if START not in text or END not in text:
+        text = f"{START}\n{END}\n\n{text}"
+    head, rest = text.split(START, 1)
+    _, tail = rest.split(END, 1)
+    path.write_text(f"{head}{START}\n{generated}\n{END}{tail}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,667 @@
+"""The exploration problem as a Gymnasium environment (`EmbeddedBeadsEnv`) over a `SimRig`.
+
+Also runs any `explore` policy as an agent in it (`PolicyAgent`, `run_policy`), pressing exactly
+where `run_episode` would for the same seed; `register_env` adds ``palpate/EmbeddedBeads-v0``.
+"""
+
+from __future__ import annotations
+
+import inspect
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from os import PathLike
+from typing import Any, TypeVar
+
+import cv2
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from explore.episode import Budget, Episode, EpisodeSettings, policy_generator
+from explore.errors import ConfigurationError, PalpateError, WorkspaceError
+from explore.gp import probit_average
+from explore.perception import deformation, perceive
+from explore.policies import PlanningState, Policy
+from explore.rig import Grid, GroundTruth, Workspace
+from sim.geometry import PlateGeometry
+from sim.params import SensorParams
+from sim.plate import BeadConfiguration, generate
+from sim.rig import SimRig
+
+__all__ = [
+    "DEFORMATION_LIMIT_MM",
+    "ENV_ID",
+    "ActionError",
+    "EmbeddedBeadsEnv",
+    "EnvStateError",
+    "PolicyAgent",
+    "Rollout",
+    "register_env",
+    "run_policy",
+]
+
+log = logging.getLogger(__name__)
+
+ENV_ID = "palpate/EmbeddedBeads-v0"
+# Upper bound of the deformation observation, mm. The gel deforms by a few mm at most (DESIGN
+# section 5), so the clip only guards the declared space against a pathological sensor setting.
+DEFORMATION_LIMIT_MM = 20.0
+_SEED_RANGE = 2**32
+_GENERATOR_OPTIONS = tuple(
+    name for name in inspect.signature(generate).parameters if name not in ("rng", "plate")
+)
+_RESET_OPTIONS = ("configuration",)
+_PANEL_GAP_PX = 4
+
+Configuration = BeadConfiguration | str | PathLike[str]
+_Params = TypeVar("_Params", Budget, SensorParams, EpisodeSettings)
+
+
+class ActionError(WorkspaceError):
+    """An action is not a finite point of the action box [-1, 1]^2 (nothing was pressed)."""
+
+
+class EnvStateError(PalpateError, RuntimeError):
+    """The environment cannot step now: not reset yet, the episode is over, or it is closed."""
+
+
+class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
+    """Tactile exploration of beads under foam: choose presses, learn the bead map.
+
+    Each episode presses a `SimRig` over one bead configuration, and the method's `Episode`
+    (perception, Laplace GP classifier, metrics) absorbs every press. The press budget and its
+    phases are those of `run_episode`; the agent chooses every press, prior ones included.
+
+    Action: ``Box(-1, 1, (2,), float64)``, the next press (ax, ay), mapped to the workspace by
+    ``Workspace.from_unit((a + 1) / 2)`` (-1 is x_min or y_min, +1 x_max or y_max) and pressed
+    exactly there. A NaN, infinite or out-of-box action raises `ActionError`.
+
+    Observation, a Dict (sizes for the default plate, sensor and ``deformation_px=64``):
+
+    - ``deformation``: ``(64, 64)`` float32 mm in [0, 20]: ``|depth - reference|`` of the latest
+      press over the gel (not thresholded), area-averaged from the 640 x 640 sensor image
+      (0.55 mm per pixel, 35.2 mm across); image convention, column along +x, row along -y;
+      zeros before the first press.
+    - ``probability``: ``(37, 121)`` float32 in [0, 1]: presence probability on the candidate
+      grid (2.5 mm), indexed ``[iy, ix]`` with row 0 at y = y_min.
+    - ``variance``: ``(37, 121)`` float32 in ``[0, amplitude_bound^2]`` (400 by default): the
+      GP's latent variance on the same grid.
+    - ``presses``: ``Discrete(budget.total + 1)``, presses so far.
+    - ``position``: ``(2,)`` float64 in [-1, 1]: the latest press in action units ((0, 0) before
+      the first), so a travel cost stays Markov.
+
+    Reward: the drop of the cross-entropy of the probability map against the ``mask`` of the
+    ground truth (on the 0.5 mm metric grid), minus ``travel_cost_per_mm`` times the travel from
+    the previous press. Without travel cost an episode's rewards sum to ln 2 (the no-data map,
+    p = 0.5) minus the final cross-entropy. ``info`` holds the step's ``metrics`` (see
+    `explore.metrics.evaluate_maps`, plus ``travel_mm`` and ``rig_time_s``), the press's
+    ``phase`` and the ``next_phase`` (None at the end).
+
+    The episode terminates when the press budget is spent (never truncates). ``reset(seed=s)``
+    draws the configuration from the env's generator (unless ``options={"configuration": ...}``
+    or the constructor's ``configuration`` gives one) and uses ``s`` as the rig's noise seed
+    and the episode seed, so ``reset(seed=s, options={"configuration": c})`` presses the same
+    rig as ``palpate run c --seed s``. A reset without a seed draws the episode seed from the
+    generator. Render modes: ``rgb_array`` (probability | variance | ground truth on the metric
+    grid, +y up, presses marked) and ``depth_array`` (the latest deformation, full size,
+    float32 mm).
+
+    Args:
+        budget: Presses per phase (a `Budget` or a mapping of its fields); the paper's 8 + 16 +
+            128 by default.
+        sensor: Sensor parameters (a `SensorParams` or a mapping of its fields).
+        settings: Perception, classifier and grids (an `EpisodeSettings` or a mapping of its
+            fields). The reward needs the metrics at every press, so ``metrics_every`` is not
+            used; images and snapshots are not kept.
+        plate: Plate geometry (the paper's by default).
+        configuration: Bead configuration (or plate file) of every episode; None draws one per
+            reset.
+        generator: Options of `sim.plate.generate` for the drawn configurations (``clusters``,
+            ``beads_mean``, ...).
+        mask: Ground-truth mask of the reward, ``"clusters"`` (headline) or ``"beads"``.
+        travel_cost_per_mm: Reward subtracted per mm of travel between presses (>= 0).
+        deformation_px: Side of the deformation observation, px (at most the sensor's image).
+        render_mode: ``"rgb_array"``, ``"depth_array"`` or None.
+
+    Raises:
+        ConfigurationError: A parameter is invalid (the message names it).
+    """
+
+    metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 2}  # noqa: RUF012
+
+    def __init__(
+        self,
+        *,
+        budget: Budget | Mapping[str, Any] | None = None,
+        sensor: SensorParams | Mapping[str, Any] | None = None,
+        settings: EpisodeSettings | Mapping[str, Any] | None = None,
+        plate: PlateGeometry | None = None,
+        configuration: Configuration | None = None,
+        generator: Mapping[str, Any] | None = None,
+        mask: str = "clusters",
+        travel_cost_per_mm: float = 0.0,
+        deformation_px: int = 64,
+        render_mode: str | None = None,
+    ) -> None:
+        self.budget = _params(budget, Budget, "budget")
+        self.sensor = _params(sensor, SensorParams, "sensor")
+        self.settings = _params(settings, EpisodeSettings, "settings")
+        self.plate = plate or PlateGeometry()
+        self.workspace: Workspace = self.plate.workspace()
+        self.generator = _generator_options(generator)
+        self.mask = _check_mask(mask)
+        self.travel_cost_per_mm = _check_travel_cost(travel_cost_per_mm)
+        self.deformation_px = _check_deformation_px(deformation_px, self.sensor)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigurationError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}",
+                key="render_mode",
+            )
+        self.render_mode = render_mode
+        self.configuration = (
+            None if configuration is None else _load_configuration(configuration, self.plate)
+        )
+        self.variance_high = _variance_bound(self.settings)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float64)
+        self.observation_space = self._observation_space()
+        self._rig: SimRig | None = None
+        self._episode: Episode | None = None
+        self._state: PlanningState | None = None
+        self._episode_seed: int | None = None
+        self._ce = math.log(2.0)
+        self._deformation = np.zeros((self.sensor.image_px,) * 2, dtype=np.float32)
+        self._position = np.zeros(2)
+
+    def _observation_space(self) -> spaces.Dict:
+        side = self.deformation_px
+        grid = self.workspace.grid(self.settings.candidate_step_mm).shape
+        return spaces.Dict(
+            {
+                "deformation": spaces.Box(0.0, DEFORMATION_LIMIT_MM, (side, side), np.float32),
+                "probability": spaces.Box(0.0, 1.0, grid, np.float32),
+                "variance": spaces.Box(0.0, self.variance_high, grid, np.float32),
+                "presses": spaces.Discrete(self.budget.total + 1),
+                "position": spaces.Box(-1.0, 1.0, (2,), np.float64),
+            }
+        )
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def rig(self) -> SimRig:
+        """The rig of the current episode."""
+        if self._rig is None:
+            raise EnvStateError("the environment has no rig: call reset first")
+        return self._rig
+
+    @property
+    def episode(self) -> Episode:
+        """The method's state of the current episode (presses, classifier, maps)."""
+        if self._episode is None:
+            raise EnvStateError("the environment has no episode: call reset first")
+        return self._episode
+
+    @property
+    def episode_seed(self) -> int:
+        """The current episode's seed: the rig's noise seed, and the seed an agent's policy gets."""
+        if self._episode_seed is None:
+            raise EnvStateError("the environment has no episode: call reset first")
+        return self._episode_seed
+
+    @property
+    def planning_state(self) -> PlanningState | None:
+        """What a policy sees before the next press (phase, presses, GP); None at the end."""
+        self.episode  # noqa: B018 - raises before the first reset
+        return self._state
+
+    # ------------------------------------------------------------------ Gymnasium API
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Start an episode on a new (or the given) configuration; see the class docstring.
+
+        Args:
+            seed: Seeds the env's generator; also the episode's and the rig's noise seed.
+            options: ``{"configuration": BeadConfiguration | path}`` overrides the draw.
+
+        Returns:
+            The first observation and an info dict with the episode ``seed``, the
+            ``configuration`` (plate file text), ``beads``, the ``next_phase`` and the
+            no-data ``metrics``.
+        """
+        super().reset(seed=seed)
+        configuration = _reset_configuration(options, self.plate) or self.configuration
+        episode_seed = int(self.np_random.integers(_SEED_RANGE)) if seed is None else int(seed)
+        if configuration is None:
+            configuration = generate(self.np_random, plate=self.plate, **self.generator)
+        rig = self._rig_for(configuration, episode_seed)
+        truth = rig.ground_truth(self.workspace.grid(self.settings.metric_step_mm))
+        self._episode = Episode(self.workspace, self.budget, self.settings, truth)
+        self._episode_seed = episode_seed
+        self._state = self._episode.plan()
+        metrics = self._measure()
+        self._ce = metrics[f"ce_{self.mask}"]
+        self._deformation = np.zeros((self.sensor.image_px,) * 2, dtype=np.float32)
+        self._position = np.zeros(2)
+        info = {
+            "seed": episode_seed,
+            "configuration": configuration.to_text(),
+            "beads": configuration.count,
+            "next_phase": self._next_phase(),
+            "metrics": metrics,
+        }
+        return self._observation(), info
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        """Press where ``action`` points, absorb the touch, and score the new map.
+
+        Returns:
+            ``(observation, reward, terminated, truncated, info)``; ``terminated`` once the
+            press budget is spent, ``truncated`` always False.
+
+        Raises:
+            ActionError: The action is not a finite point of [-1, 1]^2 (nothing was pressed).
+            EnvStateError: Before `reset`, after the episode ended, or after `close`.
+        """
+        episode = self.episode
+        state = self._state
+        if state is None:
+            raise EnvStateError("the press budget is spent: call reset to start a new episode")
+        unit = _check_action(action)
+        x, y = (float(v) for v in self.workspace.from_unit((unit + 1.0) / 2.0)[0])
+        touch = self.rig.press(x, y)
+        perception = perceive(touch, self.settings.perception)
+        points = np.array([[o.x, o.y, o.label] for o in perception.observations])
+        leg = _leg_mm(episode, x, y)
+        episode.absorb(state.phase, x, y, points, perception.cloud)
+        self._state = episode.plan()
+        metrics = self._measure()
+        ce = metrics[f"ce_{self.mask}"]
+        reward = (self._ce - ce) - self.travel_cost_per_mm * leg
+        self._ce = ce
+        self._deformation = deformation(touch, eps_mm=0.0)
+        self._position = unit.copy()
+        info = {
+            "phase": state.phase.value,
+            "next_phase": self._next_phase(),
+            "press_mm": (x, y),
+            "leg_mm": leg,
+            "clusters": len(perception.clusters),
+            "metrics": metrics,
+        }
+        return self._observation(), float(reward), self._state is None, False, info
+
+    def render(self) -> np.ndarray | None:
+        """The picture of ``render_mode``: an (H, W, 3) uint8 RGB image, or (H, W) float32 mm.
+
+        ``rgb_array`` shows probability | variance | ground truth (the reward's mask) on the
+        metric grid with +y up (viridis, inferno and viridis; variance relative to the current
+        fit's prior variance), presses as white rings on the first two; ``depth_array`` the
+        latest deformation at the sensor's full size.
+        """
+        if self.render_mode is None:
+            return None
+        episode = self.episode
+        if self.render_mode == "depth_array":
+            return self._deformation.copy()
+        probability, variance = episode.maps()
+        assert episode.truth is not None  # the env always knows the simulated ground truth
+        rings = _ring_pixels(np.array(episode.presses).reshape(-1, 2), episode.grid)
+        truth = episode.truth.mask(self.mask).astype(float)
+        prior_variance = episode.gp.theta[1] ** 2  # the largest the current fit can give
+        return _picture(probability, variance / prior_variance, truth, rings)
+
+    def close(self) -> None:
+        """Free the simulator; a closed environment can be reset again."""
+        if self._rig is not None:
+            self._rig.close()
+        self._rig, self._episode, self._state = None, None, None
+
+    # ------------------------------------------------------------------ helpers
+
+    def action_for(self, x: float, y: float) -> np.ndarray:
+        """The float64 action that presses at (x, y) mm.
+
+        Points the workspace's own scaling produced (the policies' prior plans) come back
+        exactly; others may land a few 1e-14 mm away, since not every float in mm is the image
+        of an action.
+
+        Raises:
+            WorkspaceError: (x, y) lies outside the workspace.
+        """
+        self.workspace.check(x, y)
+        unit = self.workspace.to_unit(np.array([x, y]))[0]
+        return np.clip(2.0 * unit - 1.0, -1.0, 1.0)
+
+    def _rig_for(self, configuration: BeadConfiguration, seed: int) -> SimRig:
+        """The rig of (configuration, seed): the current one if it matches (its scene is built)."""
+        rig = self._rig
+        if rig is not None and rig.seed == seed and rig.configuration == configuration:
+            return rig
+        if rig is not None:
+            rig.close()
+        log.debug("building a SimRig for %d beads, seed %d", configuration.count, seed)
+        self._rig = SimRig(
+            configuration, seed=seed, sensor=self.sensor, plate=self.plate, workspace=self.workspace
+        )
+        return self._rig
+
+    def _measure(self) -> dict[str, float]:
+        metrics = self.episode.measure(last=True)
+        assert metrics is not None  # the episode was given the rig's ground truth
+        return metrics
+
+    def _next_phase(self) -> str | None:
+        return None if self._state is None else self._state.phase.value
+
+    def _observation(self) -> dict[str, Any]:
+        if self._state is not None:
+            mean, var = self._state.latent_on_candidates()  # cached for the agent's policy too
+        else:
+            mean, var = self.episode.gp.latent_grid(self.episode.candidates.grid)
+        side = self.deformation_px
+        image = cv2.resize(self._deformation, (side, side), interpolation=cv2.INTER_AREA)
+        return {
+            "deformation": np.clip(image, 0.0, DEFORMATION_LIMIT_MM).astype(np.float32),
+            "probability": probit_average(mean, var).astype(np.float32),
+            "variance": np.clip(var, 0.0, self.variance_high).astype(np.float32),
+            "presses": np.int64(len(self.episode.presses)),
+            "position": self._position.copy(),
+        }
+
+
+# ---------------------------------------------------------------------- policies as agents
+
+
+class PolicyAgent:
+    """Runs an `explore` policy (`ProposedPolicy`, `RandomPolicy`, ...) as an agent of the env.
+
+    The policy gets ``policy_generator(env.episode_seed)`` at `begin`, as `run_episode` gives it,
+    and each action presses the candidate point it chooses, so an episode's presses and rewards
+    match `run_episode` on ``SimRig(configuration, seed=episode_seed)`` with the same budget and
+    settings. Action-transforming wrappers would break that correspondence.
+
+    Args:
+        policy: The policy.
+    """
+
+    def __init__(self, policy: Policy) -> None:
+        self.policy = policy
+
+    def begin(self, env: gymnasium.Env[Any, Any]) -> None:
+        """Start the policy on the episode ``env`` was just reset to."""
+        base = _base(env)
+        self.policy.reset(base.workspace, base.budget.prior, policy_generator(base.episode_seed))
+
+    def act(self, env: gymnasium.Env[Any, Any]) -> np.ndarray:
+        """The action of the policy's next press.
+
+        Raises:
+            EnvStateError: The episode is over.
+        """
+        base = _base(env)
+        state = base.planning_state
+        if state is None:
+            raise EnvStateError("the press budget is spent: nothing left to choose")
+        x, y = self.policy.choose(state)
+        return base.action_for(x, y)
+
+
+@dataclass(frozen=True, eq=False)
+class Rollout:
+    """One episode an agent played.
+
+    Attributes:
+        seed: The episode seed.
+        actions: ``(n, 2)`` actions sent.
+        presses: ``(n, 2)`` where the presses went, mm.
+        rewards: ``(n,)`` rewards.
+        phases: Phase of each press.
+        metrics: Metrics after each press.
+        initial_metrics: Metrics of the no-data map.
+    """
+
+    seed: int
+    actions: np.ndarray
+    presses: np.ndarray
+    rewards: np.ndarray
+    phases: tuple[str, ...]
+    metrics: tuple[dict[str, float], ...]
+    initial_metrics: dict[str, float]
+
+    @property
+    def total_reward(self) -> float:
+        """Sum of the rewards."""
+        return float(np.sum(self.rewards))
+
+
+def run_policy(
+    env: gymnasium.Env[Any, Any],
+    policy: Policy,
+    *,
+    seed: int | None = None,
+    options: dict[str, Any] | None = None,
+) -> Rollout:
+    """Reset ``env`` and play one whole episode with ``policy`` as the agent.
+
+    Args:
+        env: An `EmbeddedBeadsEnv`, possibly wrapped (``gymnasium.make``).
+        policy: The policy to run.
+        seed: Passed to ``env.reset``.
+        options: Passed to ``env.reset``.
+
+    Returns:
+        The `Rollout`.
+    """
+    _, info = env.reset(seed=seed, options=options)
+    agent = PolicyAgent(policy)
+    agent.begin(env)
+    actions, presses, rewards, phases, metrics = [], [], [], [], []
+    done = False
+    while not done:
+        action = agent.act(env)
+        _, reward, terminated, truncated, step_info = env.step(action)
+        done = terminated or truncated
+        actions.append(action)
+        presses.append(step_info["press_mm"])
+        rewards.append(reward)
+        phases.append(step_info["phase"])
+        metrics.append(step_info["metrics"])
+    return Rollout(
+        seed=int(info["seed"]),
+        actions=np.array(actions).reshape(-1, 2),
+        presses=np.array(presses).reshape(-1, 2),
+        rewards=np.array(rewards, dtype=float),
+        phases=tuple(phases),
+        metrics=tuple(metrics),
+        initial_metrics=info["metrics"],
+    )
+
+
+def register_env() -> None:
+    """Register ``palpate/EmbeddedBeads-v0`` with Gymnasium (once; later calls do nothing).
+
+    ``gymnasium.make(ENV_ID, budget=..., sensor=..., ...)`` passes the keyword arguments of
+    `EmbeddedBeadsEnv`.
+    """
+    if ENV_ID in gymnasium.registry:
+        return
+    gymnasium.register(
+        ENV_ID,
+        entry_point="sim.env:EmbeddedBeadsEnv",
+        kwargs={"budget": None, "sensor": None},
+    )
+
+
+# ---------------------------------------------------------------------- validation
+
+
+def _base(env: gymnasium.Env[Any, Any]) -> EmbeddedBeadsEnv:
+    base = env.unwrapped
+    if not isinstance(base, EmbeddedBeadsEnv):
+        raise ConfigurationError(
+            f"a policy agent needs an EmbeddedBeadsEnv, got {type(base).__name__}"
+        )
+    return base
+
+
+def _params(value: _Params | Mapping[str, Any] | None, cls: type[_Params], name: str) -> _Params:
+    """``value`` as a ``cls``: None gives the defaults, a mapping the named fields."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, Mapping):
+        known = {spec.name for spec in fields(cls) if spec.init}
+        unknown = sorted(set(value) - known)
+        if unknown:
+            raise ConfigurationError(
+                f"unknown {name} field(s) {unknown}; {cls.__name__} has {sorted(known)}", key=name
+            )
+        return cls(**value)
+    raise ConfigurationError(
+        f"{name} must be a {cls.__name__} or a mapping of its fields, got {type(value).__name__}",
+        key=name,
+    )
+
+
+def _generator_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(_GENERATOR_OPTIONS))
+    if unknown:
+        raise ConfigurationError(
+            f"unknown generator option(s) {unknown}; expected some of {list(_GENERATOR_OPTIONS)}",
+            key="generator",
+        )
+    return options
+
+
+def _check_mask(mask: str) -> str:
+    if mask not in GroundTruth.MASKS:
+        raise ConfigurationError(
+            f"mask must be one of {GroundTruth.MASKS}, got {mask!r}", key="mask"
+        )
+    return mask
+
+
+def _check_travel_cost(cost: float) -> float:
+    ok = isinstance(cost, int | float) and not isinstance(cost, bool)
+    if not (ok and math.isfinite(cost) and cost >= 0):
+        raise ConfigurationError(
+            f"travel_cost_per_mm must be a non-negative number, got {cost!r}",
+            key="travel_cost_per_mm",
+        )
+    return float(cost)
+
+
+def _check_deformation_px(side: int, sensor: SensorParams) -> int:
+    if isinstance(side, bool) or not isinstance(side, int) or not 1 <= side <= sensor.image_px:
+        raise ConfigurationError(
+            f"deformation_px must be an integer from 1 to the sensor's {sensor.image_px} px, "
+            f"got {side!r}",
+            key="deformation_px",
+        )
+    return side
+
+
+def _variance_bound(settings: EpisodeSettings) -> float:
+    """Largest latent variance: the prior's, the amplitude squared at its largest."""
+    return float(max(settings.gp.theta[1], settings.gp.bounds[1][1]) ** 2)
+
+
+def _load_configuration(value: Any, plate: PlateGeometry) -> BeadConfiguration:
+    if isinstance(value, BeadConfiguration):
+        return value
+    if isinstance(value, str | PathLike):
+        try:
+            return BeadConfiguration.read(value, plate)
+        except OSError as error:
+            raise ConfigurationError(
+                f"cannot read the plate file ({error.strerror or error})", path=value
+            ) from error
+    raise ConfigurationError(
+        f"configuration must be a BeadConfiguration or a plate file path, got "
+        f"{type(value).__name__}",
+        key="configuration",
+    )
+
+
+def _reset_configuration(
+    options: Mapping[str, Any] | None, plate: PlateGeometry
+) -> BeadConfiguration | None:
+    if not options:
+        return None
+    unknown = sorted(set(options) - set(_RESET_OPTIONS))
+    if unknown:
+        raise ConfigurationError(
+            f"unknown reset option(s) {unknown}; expected some of {list(_RESET_OPTIONS)}",
+            key="options",
+        )
+    value = options.get("configuration")
+    return None if value is None else _load_configuration(value, plate)
+
+
+def _leg_mm(episode: Episode, x: float, y: float) -> float:
+    """Travel from the previous press to (x, y), mm (0 at the first), as `Episode` adds it."""
+    if not episode.presses:
+        return 0.0
+    px, py = episode.presses[-1]
+    return math.hypot(x - px, y - py)
+
+
+def _check_action(action: Any) -> np.ndarray:
+    """The action as a float64 ``(2,)`` array in [-1, 1]^2, or `ActionError`."""
+    raw = np.asarray(action)
+    if raw.dtype.kind not in "iuf":
+        raise ActionError(f"action {action!r} must be two real numbers, got dtype {raw.dtype}")
+    if raw.shape != (2,):
+        raise ActionError(f"action {action!r} must have shape (2,), got {raw.shape}")
+    unit = raw.astype(np.float64)
+    if not np.all(np.isfinite(unit)):
+        raise ActionError(f"action {unit.tolist()} has a NaN or infinite component")
+    if np.any(np.abs(unit) > 1.0):
+        raise ActionError(f"action {unit.tolist()} lies outside the action box [-1, 1]^2")
+    return unit
+
+
+# ---------------------------------------------------------------------- rendering
+
+
+def _picture(
+    probability: np.ndarray,
+    variance_unit: np.ndarray,
+    truth: np.ndarray,
+    rings: list[tuple[int, int]],
+) -> np.ndarray:
+    """Probability | variance | truth panels side by side, RGB uint8, +y up."""
+    panels = [
+        _panel(probability, cv2.COLORMAP_VIRIDIS, rings),
+        _panel(variance_unit, cv2.COLORMAP_INFERNO, rings),
+        _panel(truth, cv2.COLORMAP_VIRIDIS, []),
+    ]
+    gap = np.full((panels[0].shape[0], _PANEL_GAP_PX, 3), 255, dtype=np.uint8)
+    picture = np.hstack([panels[0], gap, panels[1], gap, panels[2]])
+    return np.ascontiguousarray(cv2.cvtColor(picture, cv2.COLOR_BGR2RGB))
+
+
+def _ring_pixels(presses: np.ndarray, grid: Grid) -> list[tuple[int, int]]:
+    """(column, row) of each press on a panel of ``grid`` (rows flipped so that +y is up)."""
+    if presses.size == 0:
+        return []
+    iy, ix = grid.index_of(presses)
+    ny = grid.shape[0]
+    return [(int(c), int(ny - 1 - r)) for r, c in zip(iy, ix, strict=True)]
+
+
+def _panel(values: np.ndarray, colormap: int, rings: list[tuple[int, int]]) -> np.ndarray:
+    """One map as a BGR colormap picture (values in [0, 1]), flipped so that +y is up."""
+    levels = np.rint(255.0 * np.clip(values, 0.0, 1.0)).astype(np.uint8)
+    panel = cv2.applyColorMap(np.ascontiguousarray(np.flipud(levels)), colormap)
+    radius = max(2, panel.shape[1] // 150)
+    for centre in rings:
+        cv2.circle(panel, centre, radius, (255, 255, 255), 1, lineType=cv2.LINE_AA)
+    return panel

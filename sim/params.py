@@ -1,0 +1,147 @@
+"""Every parameter of the simulated DenseTact sensor, in one documented dataclass (`SensorParams`).
+
+Re-exported as `sim.sensor.SensorParams` and `sim.SensorParams`; the testbed's geometry (foam
+thickness, press depth, beads) is `sim.geometry.PlateGeometry`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from explore.errors import ConfigurationError
+
+__all__ = ["RELIEF_MODES", "RENDERERS", "SensorParams"]
+
+RELIEF_MODES = ("cache", "direct")
+RENDERERS = ("auto", "rangefinder", "opengl")
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """The simulated sensor: image, dome, depth pass, foam/gel contact law, noise.
+
+    The defaults reproduce the paper's physics (DESIGN section 5): about 0.5 mm of gel deformation
+    on bare foam, a 2.7 mm peak over a bead under the axis, beads detected out to about 6 mm off
+    the axis, and no false cluster on bare foam with a 4 mm^2 minimum cluster area.
+
+    Attributes:
+        image_px: Side of the square depth image the sensor reports, px (DenseTact: 640).
+        mm_per_px: Image scale in the workspace plane, mm per px (35.2 mm field by default).
+        dome_radius_mm: Radius of the gel dome; its footprint disc is the valid pixel mask.
+        contact_px: Side of the grid the contact model runs on, px. The gel spreads a press over
+            `spread_mm`, so a 0.22 mm grid (160 px) resolves everything the image shows; the
+            result is resampled to `image_px`.
+        relief: ``"cache"``: render the rigid relief of the whole plate once (lazily, in
+            sensor-sized tiles through the same MuJoCo depth pass) and sample it per press;
+            ``"direct"``: one MuJoCo depth pass per press. The relief does not change between
+            presses; the cache samples it in well under a millisecond where a 160 x 160
+            rangefinder pass takes some 30 ms (benchmarks/speed_sim.py), and gives the same
+            deformation to within a few hundredths of a mm.
+        renderer: Depth pass: ``"rangefinder"`` (MuJoCo camera rangefinder, no OpenGL needed),
+            ``"opengl"`` (`mujoco.Renderer` depth; needs ``MUJOCO_GL=egl``, ``osmesa`` or
+            ``glfw``), or ``"auto"``: OpenGL when ``MUJOCO_GL`` names a backend that works,
+            else the rangefinder. The default is the rangefinder so that a seed gives the same
+            images on every machine: the two passes agree to about 0.02 mm, not bit for bit,
+            and with the relief cache OpenGL only saves about a second of cache building.
+        depth_supersample: Depth-pass rays per contact pixel along each axis; above 1 the
+            relief is rendered finer and area-averaged onto the contact grid.
+        foam_plateau_kpa: Foam plateau (collapse) stress, kPa.
+        foam_modulus_mpa: Foam initial slope (Young's modulus), MPa.
+        foam_densification_strain: Compressive strain where the foam starts to densify.
+        foam_densification_mpa: Densification coefficient C of
+            ``C (strain - densification_strain)^2 / (1 - strain)``, MPa.
+        gel_modulus_mpa: Gel elastic modulus, MPa.
+        gel_thickness_mm: Gel layer thickness, mm (the gel's stress is E delta / thickness).
+        spread_mm: Lateral spread of the gel's indentation (Gaussian sigma), mm.
+        noise_mm: Standard deviation of the depth noise, mm.
+        noise_correlation_mm: Correlation length of the noise (Gaussian sigma), mm.
+        quantization_mm: Depth quantization step, mm; 0 reports depths unquantized.
+        table_points: Samples of the per-pixel foam/gel balance table over the gap.
+    """
+
+    image_px: int = 640
+    mm_per_px: float = 0.055
+    dome_radius_mm: float = 17.0
+    contact_px: int = 160
+    relief: str = "cache"
+    renderer: str = "rangefinder"
+    depth_supersample: int = 1
+    foam_plateau_kpa: float = 15.0
+    foam_modulus_mpa: float = 0.5
+    foam_densification_strain: float = 0.95
+    foam_densification_mpa: float = 1.5
+    gel_modulus_mpa: float = 0.15
+    gel_thickness_mm: float = 5.0
+    spread_mm: float = 1.5
+    noise_mm: float = 0.3
+    noise_correlation_mm: float = 1.0
+    quantization_mm: float = 0.0
+    table_points: int = 4096
+
+    def __post_init__(self) -> None:
+        for spec in fields(self):
+            value = getattr(self, spec.name)
+            if spec.type == "int":
+                _check_int(spec.name, value)
+            elif spec.type == "float":
+                _check_float(spec.name, value)
+        for name, choices in (("relief", RELIEF_MODES), ("renderer", RENDERERS)):
+            if getattr(self, name) not in choices:
+                raise ConfigurationError(
+                    f"{name} must be one of {choices}, got {getattr(self, name)!r}", key=name
+                )
+        self._check_ranges()
+
+    def _check_ranges(self) -> None:
+        positive = ("mm_per_px", "dome_radius_mm", "foam_modulus_mpa", "foam_densification_mpa")
+        positive += ("gel_modulus_mpa", "gel_thickness_mm", "foam_plateau_kpa")
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ConfigurationError(f"{name} must be positive", key=name)
+        if not 0 < self.foam_densification_strain < 1:
+            raise ConfigurationError(
+                "foam_densification_strain must lie strictly between 0 and 1",
+                key="foam_densification_strain",
+            )
+        if self.contact_px > self.image_px:
+            raise ConfigurationError("contact_px must not exceed image_px", key="contact_px")
+        if self.table_points < 16:
+            raise ConfigurationError("table_points must be at least 16", key="table_points")
+        if 2 * self.dome_radius_mm > self.field_mm:
+            raise ConfigurationError(
+                f"the {2 * self.dome_radius_mm:g} mm dome does not fit the image's "
+                f"{self.field_mm:g} mm field (image_px x mm_per_px)",
+                key="dome_radius_mm",
+            )
+
+    @property
+    def field_mm(self) -> float:
+        """Side of the image's field of view in the workspace plane, mm."""
+        return self.image_px * self.mm_per_px
+
+    @property
+    def contact_mm_per_px(self) -> float:
+        """Pixel size of the contact-model grid, mm."""
+        return self.field_mm / self.contact_px
+
+    @property
+    def depth_px(self) -> int:
+        """Side of the depth-pass image, px (rays per axis)."""
+        return self.contact_px * self.depth_supersample
+
+    @property
+    def depth_mm_per_px(self) -> float:
+        """Pixel size of the depth pass, mm."""
+        return self.field_mm / self.depth_px
+
+
+def _check_int(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigurationError(f"{name} must be a positive integer, got {value!r}", key=name)
+
+
+def _check_float(name: str, value: object) -> None:
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and value >= 0):  # type: ignore[arg-type]
+        raise ConfigurationError(f"{name} must be a non-negative number, got {value!r}", key=name)

@@ -1,0 +1,133 @@
+"""`SimRig`: the MuJoCo testbed behind the `explore.Rig` contract, deterministic for a seed.
+
+A press's noise comes from (seed, x, y) alone, so a new rig object reproduces any press exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict
+from os import PathLike
+from typing import Any
+
+import numpy as np
+
+from explore.errors import ConfigurationError, RigError
+from explore.rig import Grid, GroundTruth, RigBase, Touch, Workspace
+from sim.geometry import PlateGeometry
+from sim.params import SensorParams
+from sim.plate import BeadConfiguration
+from sim.sensor import DenseTact
+
+__all__ = ["SimRig", "press_generator"]
+
+_POSITION_KEY_PER_MM = 1000  # press positions seed the noise at micrometre resolution
+
+
+def press_generator(seed: int, x: float, y: float) -> np.random.Generator:
+    """Return the noise generator of a press at (x, y) mm under ``seed``.
+
+    Positions are keyed to the micrometre; negative keys wrap into the unsigned range.
+    """
+    keys = [round(v * _POSITION_KEY_PER_MM) % 2**64 for v in (x, y)]
+    return np.random.default_rng([seed, *keys])
+
+
+class SimRig(RigBase):
+    """The simulated rig: the sensor on the gantry pressing into foam over a bead configuration.
+
+    Args:
+        configuration: The beads, or the path of a plate file.
+        seed: Noise seed (a non-negative integer); the same seed and position give the same
+            `Touch` from any `SimRig` of the same configuration and parameters.
+        sensor: Sensor parameters.
+        plate: Plate geometry (default: the paper's plate).
+        workspace: Where presses may go (default: the plate, ``Workspace()``).
+
+    Attributes:
+        configuration: The beads.
+        plate: The plate geometry.
+        sensor: The sensor parameters.
+        seed: The noise seed.
+        workspace: Where presses may go.
+    """
+
+    def __init__(
+        self,
+        configuration: BeadConfiguration | str | PathLike[str],
+        *,
+        seed: int = 0,
+        sensor: SensorParams | None = None,
+        plate: PlateGeometry | None = None,
+        workspace: Workspace | None = None,
+    ) -> None:
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
+        self.plate = plate or PlateGeometry()
+        if not isinstance(configuration, BeadConfiguration):
+            configuration = BeadConfiguration.read(configuration, self.plate)
+        configuration.centres_mm(self.plate)  # checks the configuration fits the plate
+        self.configuration = configuration
+        self.sensor = sensor or SensorParams()
+        self.seed = int(seed)
+        self.workspace = workspace or self.plate.workspace()
+        self._device: DenseTact | None = DenseTact(
+            configuration, self.plate, self.sensor, self.workspace
+        )
+
+    @property
+    def device(self) -> DenseTact:
+        """The simulated sensor (raises `RigError` once the rig is closed)."""
+        if self._device is None:
+            raise RigError("the SimRig is closed")
+        return self._device
+
+    def press(self, x: float, y: float) -> Touch:
+        """Press at (x, y) mm and return the sensor's depth image.
+
+        Raises:
+            WorkspaceError: (x, y) lies outside `workspace`.
+            RigError: The rig is closed.
+        """
+        self.workspace.check(x, y)
+        device = self.device
+        depth, timings = device.press(x, y, press_generator(self.seed, x, y))
+        return Touch(
+            x=x,
+            y=y,
+            depth=depth,
+            reference=device.reference,
+            mm_per_px=self.sensor.mm_per_px,
+            valid=device.valid,
+            press_depth=self.plate.press_depth_mm,
+            rotation_deg=0.0,
+            meta=timings,
+        )
+
+    def ground_truth(self, grid: Grid) -> GroundTruth:
+        """Return the beads' presence and height rasters on ``grid``."""
+        return self.configuration.ground_truth(grid, self.plate)
+
+    def describe(self) -> Mapping[str, Any]:
+        """Return a JSON-able description of the rig for a run's ``run.json``."""
+        identity = {
+            "seed": self.seed,
+            "configuration": self.configuration.to_text(),
+            "plate": asdict(self.plate),
+            "sensor": asdict(self.sensor),
+            # The two depth passes agree to about 0.02 mm, not bit for bit.
+            "renderer": self.device.renderer,
+        }
+        return {
+            "rig": "SimRig",
+            "beads": self.configuration.count,
+            "workspace": asdict(self.workspace),
+            # What must match for a resumed run to reproduce the same touches.
+            "identity": identity,
+        }
+
+    def close(self) -> None:
+        """Free the simulator; pressing afterwards raises `RigError`."""
+        if self._device is not None:
+            self._device.close()
+            self._device = None

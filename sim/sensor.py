@@ -1,0 +1,120 @@
+"""The simulated DenseTact 2.0: MuJoCo depth pass of the relief, layered contact model, noise.
+
+`DenseTact` composes the scene's depth pass (or its relief cache) with `sim.contact` and returns
+the sensor's depth image; every parameter is a field of `SensorParams`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+
+from explore.rig import Workspace
+from sim.contact import ContactModel
+from sim.depth import DepthPass, OpenGLDepth, ReliefCache, open_depth_pass
+from sim.geometry import PlateGeometry
+from sim.params import SensorParams
+from sim.plate import BeadConfiguration
+from sim.scene import load_scene, park_position
+
+__all__ = ["DenseTact", "SensorParams", "reference_image", "valid_mask"]
+
+
+def _radius_mm(params: SensorParams) -> np.ndarray:
+    """Distance of each image pixel centre from the sensor axis, mm."""
+    n = params.image_px
+    offsets = (np.arange(n) - (n - 1) / 2) * params.mm_per_px
+    return np.hypot(offsets[None, :], offsets[:, None])
+
+
+def reference_image(params: SensorParams) -> np.ndarray:
+    """Return the undeformed sensor's depth image, float32 mm (read-only).
+
+    Depth is how far the gel surface lies behind the plane of the dome's tip, along the axis:
+    ``R - sqrt(R^2 - r^2)`` over the dome, R beyond it. Pressing pushes the gel further back, so
+    a press reads ``reference + deformation``.
+    """
+    radius = params.dome_radius_mm
+    r = np.minimum(_radius_mm(params), radius)
+    image = (radius - np.sqrt(radius**2 - r**2)).astype(np.float32)
+    image.flags.writeable = False
+    return image
+
+
+def valid_mask(params: SensorParams) -> np.ndarray:
+    """Return the pixels that see the gel: the dome's footprint disc (read-only bool)."""
+    mask = _radius_mm(params) <= params.dome_radius_mm
+    mask.flags.writeable = False
+    return mask
+
+
+class DenseTact:
+    """The sensor in its scene: renders the relief under a press and the gel's response.
+
+    Args:
+        configuration: The beads on the plate.
+        plate: Plate geometry.
+        params: Sensor parameters.
+        workspace: Where presses may go (the relief cache covers it).
+    """
+
+    def __init__(
+        self,
+        configuration: BeadConfiguration,
+        plate: PlateGeometry,
+        params: SensorParams,
+        workspace: Workspace,
+    ) -> None:
+        self.params = params
+        model = load_scene(configuration, plate, params)
+        source = open_depth_pass(params.renderer, model, park_position(plate), plate.tip_z_mm)
+        self.renderer = "opengl" if isinstance(source, OpenGLDepth) else "rangefinder"
+        self.depth_pass: DepthPass = (
+            ReliefCache(source, workspace) if params.relief == "cache" else source
+        )
+        self.contact = ContactModel(params, plate)
+        self.reference = reference_image(params)
+        self.valid = valid_mask(params)
+
+    def relief(self, x: float, y: float) -> np.ndarray:
+        """Return the relief height under a press at (x, y) on the contact grid, float32 mm."""
+        relief = self.depth_pass.relief(x, y)
+        n = self.params.contact_px
+        if relief.shape[0] != n:
+            relief = cv2.resize(relief, (n, n), interpolation=cv2.INTER_AREA)
+        return relief
+
+    def deformation(self, x: float, y: float) -> np.ndarray:
+        """Return the noise-free gel deformation of a press at (x, y), image pixels, float32 mm."""
+        return self._to_image(self.contact.deformation(self.relief(x, y)))
+
+    def press(
+        self, x: float, y: float, rng: np.random.Generator
+    ) -> tuple[np.ndarray, dict[str, float]]:
+        """Return the depth image of a press at (x, y) mm and its per-stage timings (s).
+
+        The timings are ``depth_pass_s`` (relief, including any cache tiles rendered for this
+        press) and ``contact_s`` (contact model, noise, resampling to the image).
+        """
+        start = time.perf_counter()
+        relief = self.relief(x, y)
+        rendered = time.perf_counter()
+        contact = self.contact.deformation(relief) + self.contact.noise(rng)
+        depth = self.reference + self._to_image(contact)
+        step = self.params.quantization_mm
+        if step > 0:
+            depth = np.round(depth / np.float32(step)) * np.float32(step)
+        done = time.perf_counter()
+        return depth, {"depth_pass_s": rendered - start, "contact_s": done - rendered}
+
+    def _to_image(self, contact: np.ndarray) -> np.ndarray:
+        n = self.params.image_px
+        image = cv2.resize(contact, (n, n), interpolation=cv2.INTER_LINEAR)
+        # The camera sees only the gel: nothing (neither deformation nor noise) outside the dome.
+        return np.where(self.valid, image, np.float32(0))
+
+    def close(self) -> None:
+        """Release the depth pass."""
+        self.depth_pass.close()

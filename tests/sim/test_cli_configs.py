@@ -1,0 +1,59 @@
+import cv2
+import pytest
+
+from explore.cli import main
+from sim.plate import BeadConfiguration, bundled_configurations
+
+
+def test_generate_writes_reproducible_files_and_prints_their_paths(tmp_path, capsys):
+    assert main(["configs", "generate", "--count", "3", "--seed", "5", "--out", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out.split()
+    paths = sorted(tmp_path.glob("*.txt"))
+    assert printed == [str(p) for p in paths] and len(paths) == 3
+    configs = [BeadConfiguration.read(p) for p in paths]
+    assert all(c.groups() == 3 for c in configs)
+    assert len(set(configs)) == 3
+    # File i is the same whatever --count is.
+    again = tmp_path / "again"
+    assert main(["configs", "generate", "--count", "1", "--seed", "5", "--out", str(again)]) == 0
+    assert BeadConfiguration.read(next(again.glob("*.txt"))) == configs[0]
+
+
+def test_generate_options_and_refusals(tmp_path, capsys):
+    args = ["configs", "generate", "--count", "1", "--out", str(tmp_path)]
+    assert main([*args, "--clusters", "2", "--beads", "10", "--spread", "0"]) == 0
+    assert BeadConfiguration.read(next(tmp_path.glob("*.txt"))).count == 20
+    assert main(args) == 2
+    assert "exists" in capsys.readouterr().err
+    assert main([*args, "--force"]) == 0
+    assert main([*args, "--force", "--clusters", "12"]) == 2
+    assert main(["configs", "generate", "--count", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_show_prints_rulers_and_count_and_draws_a_png(tmp_path, capsys):
+    plate_file = bundled_configurations()[2]
+    png = tmp_path / "plate.png"
+    assert main(["configs", "show", str(plate_file), "--png", str(png)]) == 0
+    out = capsys.readouterr().out
+    config = BeadConfiguration.read(plate_file)
+    assert config.with_rulers() in out
+    assert f"beads: {config.count} in 3 groups" in out
+    image = cv2.imread(str(png))
+    assert image is not None and image.shape[1] > image.shape[0] > 300
+
+
+@pytest.mark.parametrize(
+    ("text", "where"), [("..o\n", ":1:4: "), ("." * 34 + "\n" + "x" * 34 + "\n", ":2:1: ")]
+)
+def test_show_reports_a_malformed_file_in_one_line(tmp_path, capsys, text, where):
+    path = tmp_path / "bad.txt"
+    path.write_text(text)
+    assert main(["configs", "show", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{path}{where}" in err
+
+
+def test_show_wants_a_png_name(tmp_path, capsys):
+    plate_file = bundled_configurations()[0]
+    assert main(["configs", "show", str(plate_file), "--png", str(tmp_path / "x.jpg")]) == 2
+    assert ".png" in capsys.readouterr().err

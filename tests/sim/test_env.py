@@ -1,0 +1,313 @@
+import math
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sim  # noqa: F401 - registers the environment
+from explore import ConfigurationError, WorkspaceError
+from explore.episode import Budget, EpisodeSettings, run_episode
+from explore.policies import ProposedPolicy, RandomPolicy
+from sim import SensorParams, SimRig
+from sim.env import (
+    ENV_ID,
+    ActionError,
+    EmbeddedBeadsEnv,
+    EnvStateError,
+    PolicyAgent,
+    register_env,
+    run_policy,
+)
+from sim.plate import BeadConfiguration
+
+# Same 35.2 mm field as the default sensor, a fifth of the pixels.
+SENSOR = SensorParams(image_px=128, mm_per_px=0.275, contact_px=64)
+FAST = EpisodeSettings(metric_step_mm=1.0)
+SMALL = Budget(prior=3, exploration=2, mapping=2)
+VIRIDIS_HIGH = (253, 231, 37)  # RGB of cv2.COLORMAP_VIRIDIS at 255
+
+
+def make(**kw):
+    options = {"budget": SMALL, "sensor": SENSOR, "settings": FAST, "deformation_px": 32}
+    return gymnasium.make(ENV_ID, **(options | kw))
+
+
+def random_actions(n, seed=0):
+    return np.random.default_rng(seed).uniform(-1.0, 1.0, (n, 2))
+
+
+def play(env, actions):
+    rewards, infos = [], []
+    for action in actions:
+        _, reward, terminated, truncated, info = env.step(action)
+        rewards.append(reward)
+        infos.append(info)
+        assert not truncated
+        if terminated:
+            break
+    return np.array(rewards), infos
+
+
+def test_check_env_passes_without_warnings():
+    env = make()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    assert [str(w.message) for w in caught] == []
+
+
+def test_default_sizes_are_the_documented_ones():
+    space = EmbeddedBeadsEnv().observation_space  # nothing is built before reset
+    assert space["deformation"].shape == (64, 64)
+    assert space["probability"].shape == space["variance"].shape == (37, 121)
+    assert space["variance"].high.max() == 20.0**2
+    assert space["presses"].n == Budget().total + 1
+    assert EmbeddedBeadsEnv().action_space.shape == (2,)
+
+
+def test_first_observation_is_the_prior():
+    env = make()
+    obs, info = env.reset(seed=3)
+    assert obs in env.observation_space
+    np.testing.assert_array_equal(obs["probability"], 0.5)
+    np.testing.assert_array_equal(obs["variance"], 15.0**2)  # theta2^2 of the unfitted GP
+    np.testing.assert_array_equal(obs["deformation"], 0.0)
+    assert obs["presses"] == 0
+    assert info["seed"] == 3 and info["next_phase"] == "prior"
+    assert info["metrics"]["ce_clusters"] == pytest.approx(math.log(2.0), abs=1e-15)
+
+
+def test_same_seed_same_episode_and_different_seed_differs():
+    actions = random_actions(SMALL.total)
+    runs = []
+    for seed in (11, 11, 12):
+        env = make()
+        _, info = env.reset(seed=seed)
+        rewards, infos = play(env, actions)
+        runs.append((info["configuration"], rewards, infos[-1]["metrics"]))
+        env.close()
+    assert runs[0][0] == runs[1][0]
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    assert runs[0][2] == runs[1][2]
+    assert runs[0][0] != runs[2][0]
+
+
+def test_unseeded_resets_continue_the_seeded_stream():
+    seen = []
+    for _ in range(2):
+        env = make()
+        env.reset(seed=5)
+        seen.append([env.reset()[1]["configuration"] for _ in range(2)])
+        seen[-1].append(env.unwrapped.episode_seed)
+    assert seen[0] == seen[1]
+    assert seen[0][0] != seen[0][1]
+
+
+def test_configuration_option_overrides_the_draw(tmp_path):
+    configuration = BeadConfiguration.from_holes([(2, 3), (2, 4), (7, 30)])
+    path = configuration.write(tmp_path / "three.txt")
+    env = make()
+    for given in (configuration, path, str(path)):
+        _, info = env.reset(seed=9, options={"configuration": given})
+        assert env.unwrapped.rig.configuration == configuration
+        assert env.unwrapped.rig.seed == 9 and info["beads"] == 3
+    fixed = make(configuration=path)
+    assert fixed.reset(seed=1)[1]["beads"] == fixed.reset()[1]["beads"] == 3
+
+
+def test_reset_options_and_files_are_checked(tmp_path):
+    env = make()
+    with pytest.raises(ConfigurationError, match="unknown reset option"):
+        env.reset(options={"configurations": "x"})
+    with pytest.raises(ConfigurationError, match=r"missing\.txt"):
+        env.reset(options={"configuration": tmp_path / "missing.txt"})
+    bad = tmp_path / "bad.txt"
+    bad.write_text("o.x\n")
+    with pytest.raises(ConfigurationError, match=r"bad\.txt:1"):
+        env.reset(options={"configuration": bad})
+    with pytest.raises(ConfigurationError, match="configuration"):
+        env.reset(options={"configuration": 42})
+
+
+@pytest.mark.parametrize(
+    "action",
+    [
+        [math.nan, 0.0],
+        [0.0, math.inf],
+        [1.5, 0.0],
+        [0.0, -1.0001],
+        [0.1, 0.2, 0.3],
+        [[0.1, 0.2]],
+        ["a", "b"],
+        [0.5 + 1j, 0.0],
+        [True, False],
+    ],
+)
+def test_bad_actions_are_rejected_and_nothing_is_pressed(action):
+    env = make()
+    env.reset(seed=0)
+    with pytest.raises(ActionError, match="action") as caught:
+        env.step(np.array(action, dtype=object) if isinstance(action[0], str) else action)
+    assert isinstance(caught.value, WorkspaceError | ValueError)
+    assert env.unwrapped.episode.presses == []
+    _, _, _, _, info = env.step(np.array([1.0, -1.0]))  # the box's corners are valid
+    assert info["press_mm"] == (300.0, 0.0)
+
+
+def test_rewards_sum_to_the_cross_entropy_drop():
+    actions = random_actions(SMALL.total, seed=4)
+    for mask in ("clusters", "beads"):
+        env = make(mask=mask)
+        _, start = env.reset(seed=2)
+        rewards, infos = play(env, actions)
+        assert start["metrics"][f"ce_{mask}"] == pytest.approx(math.log(2.0), abs=1e-15)
+        final = infos[-1]["metrics"][f"ce_{mask}"]
+        assert rewards.sum() == pytest.approx(math.log(2.0) - final, abs=1e-12)
+
+
+def test_travel_cost_charges_each_leg():
+    actions = random_actions(SMALL.total, seed=6)
+    free, charged = make(), make(travel_cost_per_mm=0.01)
+    free.reset(seed=2)
+    charged.reset(seed=2)
+    plain, infos = play(free, actions)
+    costly, _ = play(charged, actions)
+    presses = np.array([info["press_mm"] for info in infos])
+    legs = np.concatenate([[0.0], np.hypot(*np.diff(presses, axis=0).T)])
+    np.testing.assert_allclose(plain - costly, 0.01 * legs, rtol=1e-12, atol=1e-15)
+    assert infos[-1]["metrics"]["travel_mm"] == pytest.approx(legs.sum())
+
+
+def test_episode_ends_at_the_budget():
+    env = EmbeddedBeadsEnv(budget=SMALL, sensor=SENSOR, settings=FAST)
+    with pytest.raises(EnvStateError, match="reset"):
+        env.step(np.zeros(2))
+    obs, _ = env.reset(seed=1)
+    phases, done = [], False
+    while not done:
+        obs, _, done, _, info = env.step(np.zeros(2) + 0.1 * len(phases))
+        phases.append(info["phase"])
+        assert obs["presses"] == len(phases)
+    assert phases == ["prior"] * 3 + ["exploration"] * 2 + ["mapping"] * 2
+    assert info["next_phase"] is None and env.unwrapped.planning_state is None
+    with pytest.raises(EnvStateError, match="budget"):
+        env.step(np.zeros(2))
+    env.close()
+    env.close()  # closing twice is allowed
+    assert env.reset(seed=1)[0]["presses"] == 0  # and so is a reset after close
+
+
+@pytest.mark.parametrize("policy", [ProposedPolicy, RandomPolicy])
+def test_policy_agent_matches_run_episode(policy):
+    budget = Budget(prior=4, exploration=4, mapping=4)
+    env = make(budget=budget)
+    rollout = run_policy(env, policy(), seed=7)
+    configuration = env.unwrapped.rig.configuration
+    rig = SimRig(configuration, seed=7, sensor=SENSOR)
+    result = run_episode(rig, policy(), seed=7, budget=budget, settings=FAST)
+    # Grid points near x_min are not all images of a float action: a few 1e-14 mm apart.
+    np.testing.assert_allclose(rollout.presses, result.presses, rtol=0, atol=1e-9)
+    assert rollout.phases == tuple(s.phase for s in result.steps)
+    ce = np.concatenate([[math.log(2.0)], result.series("ce_clusters")])
+    np.testing.assert_allclose(rollout.rewards, -np.diff(ce), rtol=0, atol=1e-9)
+    assert rollout.total_reward == pytest.approx(math.log(2.0) - ce[-1], abs=1e-9)
+
+
+def test_policy_agent_needs_the_palpate_env():
+    with pytest.raises(ConfigurationError, match="EmbeddedBeadsEnv"):
+        PolicyAgent(RandomPolicy()).begin(gymnasium.make("CartPole-v1"))
+
+
+def test_observation_follows_the_classifier_and_the_sensor():
+    env = make()
+    env.reset(seed=8)
+    configuration = env.unwrapped.rig.configuration
+    x, y = configuration.centres_mm()[0]  # a press on a bead
+    for action in (random_actions(2, seed=1)[0], env.unwrapped.action_for(x, y)):
+        obs, *_ = env.step(action)
+    base = env.unwrapped
+    grid = base.episode.candidates.grid
+    _, var = base.episode.gp.latent(grid.points())  # the pointwise path, not latent_grid
+    probability = base.episode.gp.proba(grid.points())
+    np.testing.assert_allclose(obs["probability"], probability.reshape(grid.shape), atol=1e-6)
+    np.testing.assert_allclose(obs["variance"], var.reshape(grid.shape), rtol=1e-6, atol=1e-4)
+    touch = SimRig(configuration, seed=8, sensor=SENSOR).press(x, y)
+    full = np.where(touch.valid, np.abs(touch.depth - touch.reference), 0.0)
+    blocks = full.reshape(32, 4, 32, 4).mean(axis=(1, 3))
+    np.testing.assert_allclose(obs["deformation"], blocks, rtol=1e-5, atol=1e-6)
+    assert obs["deformation"].max() > 1.55  # the bead shows
+    np.testing.assert_array_equal(obs["position"], env.unwrapped.action_for(x, y))
+
+
+def test_render_modes():
+    configuration = BeadConfiguration.from_holes([(0, 0), (0, 1)])  # near y = 0, x = 0
+    pictures = {}
+    for mode in ("rgb_array", "depth_array"):
+        env = make(render_mode=mode, configuration=configuration)
+        env.reset(seed=0)
+        env.step(env.unwrapped.action_for(9.75, 6.95))
+        pictures[mode] = env.render()
+    grid = env.unwrapped.episode.grid
+    ny, nx = grid.shape
+    rgb = pictures["rgb_array"]
+    assert rgb.dtype == np.uint8 and rgb.shape == (ny, 3 * nx + 8, 3)
+    truth_panel = rgb[:, 2 * nx + 8 :]
+    bead = np.all(truth_panel == VIRIDIS_HIGH, axis=-1)
+    mask = env.unwrapped.episode.truth.clusters
+    np.testing.assert_array_equal(bead, np.flipud(mask))  # +y up: the beads sit at the bottom
+    assert bead[ny - 1 - 7, 10] and not bead[0, 10]
+    touch = SimRig(configuration, seed=0, sensor=SENSOR).press(9.75, 6.95)
+    expected = np.where(touch.valid, np.abs(touch.depth - touch.reference), 0.0)
+    depth = pictures["depth_array"]
+    assert depth.dtype == np.float32 and depth.shape == (128, 128)
+    np.testing.assert_array_equal(depth, expected)
+
+
+def test_make_takes_mappings_and_checks_parameters():
+    env = gymnasium.make(
+        ENV_ID,
+        budget={"prior": 1, "exploration": 0, "mapping": 1},
+        sensor={"image_px": 128, "mm_per_px": 0.275, "contact_px": 64},
+        settings={"metric_step_mm": 1.0},
+        generator={"clusters": 1, "beads_mean": 5.0},
+    )
+    _, info = env.reset(seed=0)
+    assert env.observation_space["presses"].n == 3
+    assert env.unwrapped.rig.sensor.image_px == 128 and 1 <= info["beads"] <= 12
+    bad = [
+        {"budget": {"priors": 1}},
+        {"sensor": {"image_px": 0}},
+        {"sensor": 3},
+        {"generator": {"colour": 1}},
+        {"mask": "hull"},
+        {"travel_cost_per_mm": -1.0},
+        {"travel_cost_per_mm": math.nan},
+        {"deformation_px": 4096},
+    ]
+    for kwargs in bad:
+        with pytest.raises(ConfigurationError):
+            gymnasium.make(ENV_ID, **kwargs)
+    for mode in ("human", "ansi"):  # (gymnasium.make would wrap rgb_array for "human")
+        with pytest.raises(ConfigurationError, match="render_mode"):
+            EmbeddedBeadsEnv(render_mode=mode)
+
+
+def test_registration_happens_once():
+    assert gymnasium.spec(ENV_ID).entry_point == "sim.env:EmbeddedBeadsEnv"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        register_env()
+        register_env()
+    assert caught == []
+
+
+def test_action_for_inverts_the_action_mapping():
+    env = EmbeddedBeadsEnv()
+    for x, y in [(0.0, 0.0), (300.0, 90.4), (123.456, 45.678), (2.5, 87.5)]:
+        action = env.action_for(x, y)
+        back = env.workspace.from_unit((action + 1.0) / 2.0)[0]
+        np.testing.assert_allclose(back, [x, y], rtol=0, atol=1e-12)
+    with pytest.raises(WorkspaceError):
+        env.action_for(301.0, 0.0)
