@@ -250,15 +250,8 @@ class Episode:
 
     def keep_snapshot(self) -> None:
         """Keep the maps if the press count is one of the snapshot counts."""
-        n = len(self.presses)
-        if n in self.snapshot_at:
-            probability, variance = self.maps()
-            self.snapshots[n] = MapSnapshot(
-                n,
-                probability.astype(np.float32),
-                variance.astype(np.float32),
-                self.height.height.copy(),
-            )
+        if len(self.presses) in self.snapshot_at:
+            self.snapshots[len(self.presses)] = self.snapshot()
 
     def snapshot(self) -> MapSnapshot:
         """The maps after the presses so far."""
