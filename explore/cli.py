@@ -164,9 +164,10 @@ def _budget(text: str, variance_stop: float | None = None) -> Budget:
     return Budget(prior, exploration, mapping, variance_stop)
 
 
-def _add_episode_options(parser: argparse.ArgumentParser) -> None:
-    """Options every subcommand that runs episodes shares."""
-    parser.add_argument("--seed", type=int, default=0, help="episode (and simulator) seed")
+def _add_episode_options(parser: argparse.ArgumentParser, seed: bool = True) -> None:
+    """Options every subcommand that runs episodes shares (``--seed`` when it runs one)."""
+    if seed:
+        parser.add_argument("--seed", type=int, default=0, help="episode (and simulator) seed")
     parser.add_argument(
         "--budget",
         default="8,16,128",
@@ -395,7 +396,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     )
     bench.add_argument("--inline", action="store_true", help="run in this process (debugging)")
     bench.add_argument("--no-figures", action="store_true", help="print the table only")
-    _add_episode_options(bench)
+    _add_episode_options(bench, seed=False)
     bench.set_defaults(handler=_bench)
 
 
@@ -515,6 +516,213 @@ def _report_command(args: argparse.Namespace) -> int:
 
 
 _SUBCOMMANDS.extend([_add_bench, _add_report])
+
+
+# --- palpate rig | rig check (the live GRBL rig, or the fake:// emulator; hardware/) ---------
+
+
+def _add_rig(sub: argparse._SubParsersAction) -> None:
+    rig = sub.add_parser(
+        "rig",
+        help="run an episode on the live CNC rig (or the fake:// emulator)",
+        description="Run one exploration-and-mapping episode on the GRBL rig, recording every "
+        "press in a run directory. After a position-losing alarm or a lost link it stops and "
+        "says how to re-home and resume; `palpate rig --port fake:// --camera synthetic` is a "
+        "dry run against the emulator.",
+    )
+    rig.add_argument(
+        "--port",
+        metavar="URL",
+        help="GRBL's port: /dev/ttyUSB0, socket://HOST:PORT, spy://DEVICE, fake://?speed=0",
+    )
+    rig.add_argument(
+        "--camera",
+        metavar="SOURCE",
+        help="sensor camera: 0 or /dev/videoN (OpenCV), dir:PATH, ros:TOPIC, or synthetic",
+    )
+    rig.add_argument(
+        "--config", metavar="FILE", help="rig calibration file (default: bundled rig/default.toml)"
+    )
+    rig.add_argument("--resume", metavar="RUN_DIR", help="continue RUN_DIR at its next press")
+    rig.add_argument("--out", metavar="DIR", help="run directory (default runs/rig-TIME-sSEED)")
+    rig.add_argument(
+        "--plate",
+        metavar="NAME|FILE",
+        help="the plate file of the beads placed: ground truth for metrics, and what "
+        "--camera synthetic feels",
+    )
+    rig.add_argument("--policy", default="proposed", choices=["proposed", "random"])
+    rig.add_argument(
+        "--home", action="store_true", help="home first (after power-up or a lost position)"
+    )
+    rig.add_argument("--wire-log", metavar="FILE", help="log every line to and from GRBL")
+    rig.add_argument("--no-images", action="store_true", help="do not store depth images")
+    _add_episode_options(rig)
+    rig.set_defaults(handler=_rig)
+    actions = rig.add_subparsers(dest="rig_action", metavar="ACTION")
+    check = actions.add_parser(
+        "check",
+        help="connect; report firmware, settings, state and position (nothing moves)",
+        description="Connect to GRBL and print its firmware, settings, state and position; "
+        "with --config also the position in the workspace and whether it is in the envelope.",
+    )
+    check.add_argument("--port", metavar="URL", required=True, help="GRBL's port")
+    check.add_argument("--config", metavar="FILE", help="rig calibration file")
+    check.set_defaults(handler=_rig_check)
+
+
+def _rig_command_line(args: argparse.Namespace, run_dir: Path) -> str:
+    """The command that continues this run (after homing, with --home)."""
+    defaults = build_parser().parse_args(["rig"])
+    words = ["palpate rig", f"--resume {run_dir}", f"--port '{args.port}'"]
+    words.append(f"--camera {args.camera}")
+    options = ("config", "plate", "seed", "budget", "policy", "variance_stop", "prior", "rule")
+    for option in (*options, "eps", "min_area"):
+        value = getattr(args, option)
+        default = None if option in ("seed", "budget") else getattr(defaults, option)
+        if value is None or value == default:
+            continue
+        words.append(f"--{option.replace('_', '-')} {value}")
+    return " ".join(words)
+
+
+def _rig(args: argparse.Namespace) -> int:
+    from hardware.errors import PositionLost
+
+    if not args.port or not args.camera:
+        raise ConfigurationError("palpate rig needs --port URL and --camera SOURCE")
+    default_dir = f"runs/rig-{time.strftime('%Y%m%d-%H%M%S')}-s{args.seed}"
+    run_dir = Path(args.resume or args.out or default_dir)
+    steps = _RigSteps(run_dir, _Progress(_budget(args.budget).total, "rig"))
+    try:
+        result, wall_s = _rig_episode(args, run_dir, steps)
+    except PositionLost as error:
+        raise PositionLost(
+            error.reason,
+            f"{steps.done} presses recorded in {run_dir}; re-home and continue with: "
+            f"{_rig_command_line(args, run_dir)} --home",
+        ) from error
+    except KeyboardInterrupt:
+        lost = getattr(steps.rig, "lost", None) is not None
+        state = "its position is lost: re-home and" if lost else "the machine is stopped;"
+        print(
+            f"palpate: interrupted; {steps.done} presses are recorded in {run_dir}; {state} "
+            f"continue with: {_rig_command_line(args, run_dir)}{' --home' if lost else ''}",
+            file=sys.stderr,
+        )
+        return 130
+    finally:
+        steps.progress.close()
+    print(f"rig: {len(result.steps)} presses -> {run_dir}")
+    print(_summary_table([(args.policy, result, wall_s)]))
+    return 0
+
+
+class _RigSteps:
+    """Per-press callback of a rig episode: counts, stores the reference once, shows progress."""
+
+    def __init__(self, run_dir: Path, progress: _Progress) -> None:
+        self.run_dir, self.progress = run_dir, progress
+        self.rig: Rig | None = None
+        self.done = 0
+
+    def __call__(self, record: StepRecord) -> None:
+        from explore.journal import RunDirectory
+
+        self.done += 1
+        artifacts = getattr(self.rig, "artifacts", None)
+        if callable(artifacts) and not (self.run_dir / "rig.npz").is_file():
+            # The raw reference frame, stored once with the run (the journal does not yet).
+            RunDirectory(self.run_dir).write_arrays("rig", artifacts())
+        self.progress(record)
+
+
+def _rig_episode(
+    args: argparse.Namespace, run_dir: Path, steps: _RigSteps
+) -> tuple[EpisodeResult, float]:
+    """Open the rig and run (or resume) the episode; return its result and wall time, s."""
+    from explore.journal import RunDirectory
+    from hardware.calibration import default_calibration_path, load_calibration
+    from hardware.session import open_rig
+
+    calibration = load_calibration(args.config or default_calibration_path())
+    truth = None
+    if args.plate:
+        from sim.plate import BeadConfiguration
+
+        truth = BeadConfiguration.read(_configuration_path(args.plate))
+    reference = None
+    if args.resume and (run_dir / "rig.npz").is_file():
+        reference = RunDirectory(run_dir).read_arrays("rig").get("reference_frame")
+    wire_log = open(args.wire_log, "a", encoding="ascii") if args.wire_log else None  # noqa: SIM115
+    try:
+        with open_rig(
+            args.port,
+            args.camera,
+            calibration,
+            truth=truth,
+            home=args.home,
+            reference_frame=reference,
+            wire_log=wire_log,
+        ) as rig:
+            steps.rig = rig
+            build = rig.describe()["firmware"]["build"]
+            print(f"GRBL {build} on {args.port}; camera {args.camera}; runs in {run_dir}")
+            started = time.perf_counter()
+            result = run_episode(
+                rig,
+                _policy(args.policy, args),
+                seed=args.seed,
+                budget=_budget(args.budget, args.variance_stop),
+                settings=_settings(args, save_images=not args.no_images),
+                run_dir=run_dir,
+                on_step=steps,
+                resume=bool(args.resume),
+            )
+            return result, time.perf_counter() - started
+    finally:
+        if wire_log is not None:
+            wire_log.close()
+
+
+def _rig_check(args: argparse.Namespace) -> int:
+    from hardware.calibration import load_calibration
+    from hardware.codes import SETTING_NAMES
+    from hardware.grbl import GrblController
+
+    calibration = load_calibration(args.config) if args.config else None
+    with GrblController(args.port) as grbl:
+        info = grbl.info
+        status = grbl.status()
+        build = info.build
+        print(f"port      {args.port}")
+        print(
+            f"firmware  Grbl {info.version or '?'} (build {build.version}, options "
+            f"{build.options or '-'}, {build.planner_blocks} planner blocks, "
+            f"{build.rx_buffer_size}-byte receive buffer)"
+        )
+        hint = "  (locked: home with palpate rig --home, or $X)" if status.state == "Alarm" else ""
+        print(f"state     {status.name}{hint}")
+        print(f"machine   {_xyz(status.mpos)} mm (MPos)")
+        if status.wpos is not None:
+            print(f"work      {_xyz(status.wpos)} mm (WPos; WCO {_xyz(status.wco)})")
+        if calibration is not None and status.mpos is not None:
+            point = calibration.machine.to_workspace(status.mpos)
+            inside = "inside" if calibration.envelope.contains(point) else "outside"
+            print(f"workspace {_xyz(point)} mm ({inside} the envelope of {calibration.source})")
+        print("settings")
+        for number, value in sorted(info.settings.items()):
+            print(f"  ${number}={value:g}".ljust(16) + SETTING_NAMES.get(number, ""))
+    return 0
+
+
+def _xyz(values: tuple[float, float, float] | None) -> str:
+    if values is None:
+        return "unknown"
+    return " ".join(f"{axis}{value:.3f}" for axis, value in zip("XYZ", values, strict=True))
+
+
+_SUBCOMMANDS.append(_add_rig)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
