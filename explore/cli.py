@@ -619,7 +619,7 @@ def _rig(args: argparse.Namespace) -> int:
 
 
 class _RigSteps:
-    """Per-press callback of a rig episode: counts, stores the reference once, shows progress."""
+    """Per-press callback of a rig episode: counts the presses and shows progress."""
 
     def __init__(self, run_dir: Path, progress: _Progress) -> None:
         self.run_dir, self.progress = run_dir, progress
@@ -627,13 +627,7 @@ class _RigSteps:
         self.done = 0
 
     def __call__(self, record: StepRecord) -> None:
-        from explore.journal import RunDirectory
-
         self.done += 1
-        artifacts = getattr(self.rig, "artifacts", None)
-        if callable(artifacts) and not (self.run_dir / "rig.npz").is_file():
-            # The raw reference frame, stored once with the run (the journal does not yet).
-            RunDirectory(self.run_dir).write_arrays("rig", artifacts())
         self.progress(record)
 
 

@@ -312,8 +312,8 @@ def run_episode(
     policy.reset(rig.workspace, budget.prior, policy_generator(seed))
     config = _run_config(rig, policy, seed, budget, settings, truth is not None)
     run, stored, replay = _open_run(run_dir, config, resume)
-    if run is not None and truth is not None:
-        run.write_arrays("truth", truth_arrays(truth))
+    if run is not None:
+        _write_extras(run, rig, truth, resume)
     runner = _Runner(rig, policy, episode, run, stored, replay, on_step)
     started = time.perf_counter()
     state = episode.plan()
@@ -392,6 +392,15 @@ def _open_run(
     run.rewrite_steps(stored)
     log.info("resuming %s: replaying %d recorded presses", run.path, replay)
     return run, stored, replay
+
+
+def _write_extras(run: RunDirectory, rig: Rig, truth: GroundTruth | None, resume: bool) -> None:
+    """Store the ground truth and, once per run, the rig's artifacts (``rig.npz``)."""
+    if truth is not None:
+        run.write_arrays("truth", truth_arrays(truth))
+    artifacts = getattr(rig, "artifacts", None)
+    if callable(artifacts) and not (resume and (run.path / "rig.npz").is_file()):
+        run.write_arrays("rig", dict(artifacts()))
 
 
 @dataclass

@@ -254,3 +254,32 @@ def test_load_result_of_an_unfinished_run_gives_its_steps(tmp_path):
     loaded = load_result(run_dir)
     assert len(loaded.steps) == 5 and loaded.truth is not None
     assert loaded.final.probability.shape == loaded.grid.shape
+
+
+def test_rig_artifacts_are_stored_once_with_the_run(tmp_path):
+    class Camera(DiscRig):
+        def __init__(self, frame_value, **kw):
+            super().__init__(cluster_centres(), noise_mm=0.2, **kw)
+            self.frame_value = frame_value
+
+        def artifacts(self):
+            return {"reference_frame": np.full((4, 4), self.frame_value, dtype=np.uint8)}
+
+    run_dir = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        run_episode(
+            Camera(7),
+            RandomPolicy(),
+            seed=0,
+            budget=SMALL,
+            settings=FAST,
+            run_dir=run_dir,
+            on_step=_interrupt_after(3),
+        )
+    stored = np.load(run_dir / "rig.npz", allow_pickle=False)["reference_frame"]
+    assert stored.dtype == np.uint8 and np.all(stored == 7)
+    run_episode(
+        Camera(9), RandomPolicy(), seed=0, budget=SMALL, settings=FAST, run_dir=run_dir, resume=True
+    )
+    again = np.load(run_dir / "rig.npz", allow_pickle=False)["reference_frame"]
+    assert np.all(again == 7), "a resumed run keeps the reference it started with"

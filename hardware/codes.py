@@ -1,0 +1,126 @@
+"""GRBL 1.1's tables: what each `error:N` and `ALARM:N` means, and the names of its `$` settings.
+
+Transcribed from the GRBL 1.1 interface documents (error_codes_en_US.csv, alarm_codes_en_US.csv).
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ALARM_MEANINGS",
+    "CRITICAL_ALARMS",
+    "ERROR_MEANINGS",
+    "POSITION_LOSING_ALARMS",
+    "SETTING_NAMES",
+    "alarm_meaning",
+    "error_meaning",
+]
+
+ERROR_MEANINGS: dict[int, str] = {
+    1: "G-code words consist of a letter and a value. Letter was not found.",
+    2: "Missing the expected G-code word value or numeric value format is not valid.",
+    3: "Grbl '$' system command was not recognized or supported.",
+    4: "Negative value received for an expected positive value.",
+    5: "Homing cycle failure. Homing is not enabled via settings.",
+    6: "Minimum step pulse time must be greater than 3usec.",
+    7: "An EEPROM read failed. Auto-restoring affected EEPROM to default values.",
+    8: "Grbl '$' command cannot be used unless Grbl is IDLE. "
+    "Ensures smooth operation during a job.",
+    9: "G-code commands are locked out during alarm or jog state.",
+    10: "Soft limits cannot be enabled without homing also enabled.",
+    11: "Max characters per line exceeded. Received command line was not executed.",
+    12: "Grbl '$' setting value cause the step rate to exceed the maximum supported.",
+    13: "Safety door detected as opened and door state initiated.",
+    14: "Build info or startup line exceeded EEPROM line length limit. Line not stored.",
+    15: "Jog target exceeds machine travel. Jog command has been ignored.",
+    16: "Jog command has no '=' or contains prohibited g-code.",
+    17: "Laser mode requires PWM output.",
+    20: "Unsupported or invalid g-code command found in block.",
+    21: "More than one g-code command from same modal group found in block.",
+    22: "Feed rate has not yet been set or is undefined.",
+    23: "G-code command in block requires an integer value.",
+    24: "More than one g-code command that requires axis words found in block.",
+    25: "Repeated g-code word found in block.",
+    26: "No axis words found in block for g-code command or current modal state "
+    "which requires them.",
+    27: "Line number value is invalid.",
+    28: "G-code command is missing a required value word.",
+    29: "G59.x work coordinate systems are not supported.",
+    30: "G53 only allowed with G0 and G1 motion modes.",
+    31: "Axis words found in block when no command or current modal state uses them.",
+    32: "G2 and G3 arcs require at least one in-plane axis word.",
+    33: "Motion command target is invalid.",
+    34: "Arc radius value is invalid.",
+    35: "G2 and G3 arcs require at least one in-plane offset word.",
+    36: "Unused value words found in block.",
+    37: "G43.1 dynamic tool length offset is not assigned to configured tool length axis.",
+    38: "Tool number greater than max supported value.",
+}
+
+ALARM_MEANINGS: dict[int, str] = {
+    1: "Hard limit triggered. Machine position is likely lost due to sudden halt. "
+    "Re-homing is highly recommended.",
+    2: "Soft limit alarm. G-code motion target exceeds machine travel. Machine position "
+    "retained. Alarm may be safely unlocked.",
+    3: "Reset while in motion. Machine position is likely lost due to sudden halt. "
+    "Re-homing is highly recommended.",
+    4: "Probe fail. Probe is not in the expected initial state before starting probe cycle.",
+    5: "Probe fail. Probe did not contact the workpiece within the programmed travel.",
+    6: "Homing fail. The active homing cycle was reset.",
+    7: "Homing fail. Safety door was opened during homing cycle.",
+    8: "Homing fail. Pull off travel failed to clear limit switch.",
+    9: "Homing fail. Could not find limit switch within search distances.",
+}
+
+# After these GRBL blocks everything but a soft reset (0x18) and prints "[MSG:Reset to continue]".
+CRITICAL_ALARMS = frozenset({1, 2})
+
+# After these the machine position cannot be trusted: a sudden halt (1, 3) or a homing cycle that
+# did not finish (6-9), so the machine must be homed again before it may press.
+POSITION_LOSING_ALARMS = frozenset({1, 3, 6, 7, 8, 9})
+
+SETTING_NAMES: dict[int, str] = {
+    0: "step pulse time, microseconds",
+    1: "step idle delay, milliseconds",
+    2: "step pulse invert, mask",
+    3: "step direction invert, mask",
+    4: "invert step enable pin, boolean",
+    5: "invert limit pins, boolean",
+    6: "invert probe pin, boolean",
+    10: "status report options, mask",
+    11: "junction deviation, millimeters",
+    12: "arc tolerance, millimeters",
+    13: "report in inches, boolean",
+    20: "soft limits enable, boolean",
+    21: "hard limits enable, boolean",
+    22: "homing cycle enable, boolean",
+    23: "homing direction invert, mask",
+    24: "homing locate feed rate, mm/min",
+    25: "homing search seek rate, mm/min",
+    26: "homing switch debounce delay, milliseconds",
+    27: "homing switch pull-off distance, millimeters",
+    30: "maximum spindle speed, RPM",
+    31: "minimum spindle speed, RPM",
+    32: "laser-mode enable, boolean",
+    100: "X-axis travel resolution, step/mm",
+    101: "Y-axis travel resolution, step/mm",
+    102: "Z-axis travel resolution, step/mm",
+    110: "X-axis maximum rate, mm/min",
+    111: "Y-axis maximum rate, mm/min",
+    112: "Z-axis maximum rate, mm/min",
+    120: "X-axis acceleration, mm/sec^2",
+    121: "Y-axis acceleration, mm/sec^2",
+    122: "Z-axis acceleration, mm/sec^2",
+    130: "X-axis maximum travel, millimeters",
+    131: "Y-axis maximum travel, millimeters",
+    132: "Z-axis maximum travel, millimeters",
+}
+
+
+def error_meaning(code: int) -> str:
+    """Return GRBL 1.1's description of ``error:code`` (or say the code is not in the table)."""
+    return ERROR_MEANINGS.get(code, f"error code {code} is not in the GRBL 1.1 table")
+
+
+def alarm_meaning(code: int) -> str:
+    """Return GRBL 1.1's description of ``ALARM:code`` (or say the code is not in the table)."""
+    return ALARM_MEANINGS.get(code, f"alarm code {code} is not in the GRBL 1.1 table")

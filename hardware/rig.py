@@ -1,0 +1,462 @@
+"""`CncRig`: the live GRBL rig behind the `explore.Rig` contract.
+
+Presses go through the safety envelope; on Ctrl-C or any error the machine is stopped safely.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from explore.errors import ConfigurationError, PalpateError, RigError
+from explore.rig import GroundTruthSource, RigBase, Touch
+from hardware.calibration import Calibration
+from hardware.camera import Frame, FrameSource
+from hardware.codes import POSITION_LOSING_ALARMS, alarm_meaning
+from hardware.depth import DepthModel, compute_depth, describe_model
+from hardware.envelope import MachineTravel, MotionGuard
+from hardware.errors import REHOME_ADVICE, GrblStateError, GrblTimeout, PositionLost
+from hardware.frames import Point
+from hardware.grbl import GrblController
+
+__all__ = ["CncRig", "Move", "workspace_position"]
+
+log = logging.getLogger(__name__)
+
+_PARSER_MODES = "G21 G90 G94"  # millimetres, absolute, feed per minute
+
+
+@dataclass(frozen=True)
+class Move:
+    """One checked straight move.
+
+    Attributes:
+        label: What the move is for (rise, travel, lower, press, retract).
+        start: Where it starts, workspace mm.
+        target: Where it ends, workspace mm.
+        machine: The machine coordinates sent to GRBL, mm.
+        feed_mm_s: Feed, mm/s.
+    """
+
+    label: str
+    start: Point
+    target: Point
+    machine: Point
+    feed_mm_s: float
+
+    @property
+    def duration_s(self) -> float:
+        """Time the move takes at its feed (without acceleration), s."""
+        return math.dist(self.start, self.target) / self.feed_mm_s
+
+
+def workspace_position(controller: GrblController, calibration: Calibration) -> Point:
+    """The dome tip's workspace position (mm) from a fresh status report."""
+    status = controller.status()
+    if status.mpos is None:
+        raise RigError("GRBL's status report has no machine position")
+    return calibration.machine.to_workspace(status.mpos)
+
+
+class CncRig(RigBase):
+    """The CNC rig: a GRBL machine, a sensor camera and a depth model.
+
+    A press travels at safe z, descends to the press depth at the press feed, syncs, dwells,
+    captures and retracts; every target passes the `MotionGuard` before it is sent. On Ctrl-C
+    or any error the machine is stopped (feed hold, then soft reset) and retracted if its
+    position is still known; otherwise the rig refuses to move until the machine is homed.
+
+    Its `workspace` is the calibrated press area. With ``truth`` (e.g. the plate file of the
+    beads that were placed) it also offers ``ground_truth(grid)``.
+
+    Args:
+        controller: A connected GRBL controller.
+        camera: The sensor's frame source.
+        depth_model: ``(frame, reference_frame) -> depth mm``.
+        calibration: The rig calibration.
+        truth: Where the objects really are, for metrics.
+        reference_frame: The undeformed frame to use (a resumed run's); captured now if ``None``.
+        home: Run the homing cycle first (required when GRBL is in Alarm after power-up or a
+            position-losing alarm).
+        owns_controller: Close the controller in `close`.
+        clock: Monotonic clock, s.
+        sleep: Sleeps for the dwell, s.
+    """
+
+    def __init__(
+        self,
+        controller: GrblController,
+        camera: FrameSource,
+        depth_model: DepthModel,
+        calibration: Calibration,
+        *,
+        truth: GroundTruthSource | None = None,
+        reference_frame: np.ndarray | None = None,
+        home: bool = False,
+        owns_controller: bool = False,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self._grbl = controller
+        self.camera = camera
+        self.depth_model = depth_model
+        self.calibration = calibration
+        self.workspace = calibration.workspace
+        self._owns_controller = owns_controller
+        self._clock, self._sleep = clock, sleep
+        self._closed = False
+        self._lost: str | None = None
+        self._position: Point | None = None
+        self._presses = 0
+        self._homed = home
+        if truth is not None:
+            self.ground_truth = truth.ground_truth
+        info = controller.info
+        if info is None:
+            raise RigError("the GRBL controller is not connected")
+        travel = MachineTravel.from_settings(info.settings, info.build.options)
+        self._guard = MotionGuard(
+            calibration.envelope, calibration.machine, calibration.press.safe_z_mm, travel
+        )
+        self._check_travel(travel)
+        self._prepare(home)
+        self._reference_frame = self._reference(reference_frame)
+        self._reference_depth = compute_depth(
+            depth_model, self._reference_frame, self._reference_frame, self.camera.mask.shape
+        )
+
+    # ------------------------------------------------------------------ setup
+
+    def _check_travel(self, travel: MachineTravel) -> None:
+        """Refuse a calibration whose envelope reaches beyond GRBL's soft-limit travel."""
+        if not travel.enforced:
+            log.warning("GRBL soft limits are off ($20=0): palpate's envelope is the only guard")
+            return
+        e, press = self.calibration.envelope, self.calibration.press
+        for x in (e.x_min_mm, e.x_max_mm):
+            for y in (e.y_min_mm, e.y_max_mm):
+                for z in (e.z_floor_mm, press.safe_z_mm):
+                    problem = travel.violation(self.calibration.machine.to_machine((x, y, z)))
+                    if problem is not None:
+                        raise ConfigurationError(
+                            f"the envelope corner ({x:g}, {y:g}, {z:g}) mm is unreachable: "
+                            f"{problem}; check [machine] origin_mm against GRBL's $130-$132",
+                            path=self.calibration.source,
+                            key="machine.origin_mm",
+                        )
+
+    def _prepare(self, home: bool) -> None:
+        status = self._grbl.status()
+        if status.state == "Alarm" and not home:
+            raise PositionLost("GRBL is in Alarm (after power-up or a position-losing alarm)")
+        if status.state not in ("Idle", "Alarm"):
+            raise GrblStateError(f"GRBL is {status.name}; stop the machine before starting palpate")
+        if home:
+            log.info("homing the machine")
+            self._grbl.home(self.calibration.timeouts.homing_s)
+        self._grbl.command(_PARSER_MODES)
+        self._position = workspace_position(self._grbl, self.calibration)
+        self._rise_to_safe_z()
+
+    def _reference(self, given: np.ndarray | None) -> np.ndarray:
+        if given is not None:
+            return np.asarray(given)
+        frame = self.camera.capture(
+            after_s=self._clock(), timeout_s=self.calibration.camera.capture_timeout_s
+        )
+        return frame.image
+
+    # ------------------------------------------------------------------ the press
+
+    def press(self, x: float, y: float) -> Touch:
+        """Press the sensor at (x, y) mm and return what it saw.
+
+        Raises:
+            WorkspaceError: (x, y) is outside the press area; nothing moved.
+            EnvelopeError: A move of the press would leave the envelope; nothing moved.
+            PositionLost: The machine position is no longer trusted; home it and resume.
+            RigError: Anything else that went wrong (the machine was stopped and retracted).
+        """
+        self._check_usable()
+        self.workspace.check(x, y)
+        approach, descent, retract = self._plan(float(x), float(y))
+        alarms, resets = self._grbl.alarm_count, self._grbl.unexpected_resets
+        timings: dict[str, float] = {}
+        start = self._clock()
+        try:
+            at_depth, machine_at_depth = self._descend([*approach, descent], timings)
+            frame = self._capture(at_depth, timings)
+            self._execute([retract], timings, "retract")
+        except BaseException as error:
+            self._recover(error, alarms, resets)
+            raise
+        depth_start = self._clock()
+        depth = compute_depth(
+            self.depth_model, frame.image, self._reference_frame, self.camera.mask.shape
+        )
+        timings["depth_model"] = self._clock() - depth_start
+        timings["total"] = self._clock() - start
+        self._presses += 1
+        return self._touch(x, y, depth, frame, at_depth, machine_at_depth, timings)
+
+    def _plan(self, x: float, y: float) -> tuple[list[Move], Move, Move]:
+        """Every move of the press at (x, y), checked against the envelope before any is sent."""
+        press, feeds = self.calibration.press, self.calibration.feeds
+        assert self._position is not None
+        here = self._position
+        safe, travel_z = press.safe_z_mm, max(here[2], press.safe_z_mm)
+        steps: list[tuple[str, Point, float]] = []
+        if here[2] < safe:
+            steps.append(("rise", (here[0], here[1], safe), feeds.retract_mm_s))
+        steps.append(("travel", (x, y, travel_z), feeds.travel_mm_s))
+        if travel_z > safe:
+            steps.append(("lower", (x, y, safe), feeds.travel_mm_s))
+        steps.append(("press", (x, y, press.press_z_mm), feeds.press_mm_s))
+        steps.append(("retract", (x, y, safe), feeds.retract_mm_s))
+        moves, start = [], here
+        for label, target, feed in steps:
+            moves.append(
+                Move(label, start, target, self._guard.machine_target(start, target), feed)
+            )
+            start = target
+        return moves[:-2], moves[-2], moves[-1]
+
+    def _descend(self, moves: list[Move], timings: dict[str, float]) -> tuple[float, Point]:
+        self._execute(moves, timings, "approach")
+        at_depth = self._clock()
+        status = self._grbl.status()
+        if status.mpos is None:
+            raise RigError("GRBL's status report has no machine position")
+        return at_depth, status.mpos
+
+    def _execute(self, moves: list[Move], timings: dict[str, float], name: str) -> None:
+        """Send checked moves, then wait until GRBL reports them done."""
+        start = self._clock()
+        for move in moves:
+            if move.start == move.target:
+                continue
+            self._position = None  # in motion: unknown until the sync says otherwise
+            self._grbl.move_to(*move.machine, feed_mm_s=move.feed_mm_s)
+        expected = sum(m.duration_s for m in moves)
+        self._grbl.sync(1.5 * expected + self.calibration.timeouts.motion_margin_s)
+        self._position = moves[-1].target
+        timings[name] = self._clock() - start
+
+    def _capture(self, at_depth: float, timings: dict[str, float]) -> Frame:
+        dwell = self.calibration.press.dwell_s
+        start = self._clock()
+        if dwell > 0:
+            self._sleep(dwell)
+        timings["dwell"] = self._clock() - start
+        start = self._clock()
+        frame = self.camera.capture(
+            after_s=at_depth + dwell, timeout_s=self.calibration.camera.capture_timeout_s
+        )
+        timings["capture"] = self._clock() - start
+        return frame
+
+    def _touch(
+        self,
+        x: float,
+        y: float,
+        depth: np.ndarray,
+        frame: Frame,
+        at_depth: float,
+        machine: Point,
+        timings: Mapping[str, float],
+    ) -> Touch:
+        camera = self.calibration.camera
+        meta = {
+            "press_index": self._presses - 1,
+            "machine_mm": list(machine),
+            "workspace_mm": list(self.calibration.machine.to_workspace(machine)),
+            "at_depth_s": at_depth,
+            "frame_timestamp_s": frame.timestamp_s,
+            "frame_index": frame.index,
+            "frame_source": frame.source,
+            "timings_s": dict(timings),
+        }
+        return Touch(
+            x=x,
+            y=y,
+            depth=depth,
+            reference=self._reference_depth,
+            mm_per_px=camera.mm_per_px,
+            valid=self.camera.mask,
+            press_depth=self.calibration.press.press_depth_mm,
+            rotation_deg=camera.rotation_deg,
+            meta=meta,
+        )
+
+    # ------------------------------------------------------------------ failures
+
+    def _check_usable(self) -> None:
+        if self._closed:
+            raise RigError("the rig is closed")
+        if self._lost is not None:
+            raise PositionLost(self._lost)
+
+    def _recover(self, error: BaseException, alarms: int, resets: int) -> None:
+        """Stop the machine after ``error``; raise `PositionLost` (from it) if position is lost."""
+        log.info("stopping the machine after %s: %s", type(error).__name__, error)
+        with _deferred_interrupts():
+            lost = self._stop(alarms, resets)
+        if lost is None:
+            return
+        self._lost, self._position = lost, None
+        if not isinstance(error, KeyboardInterrupt):
+            raise PositionLost(lost) from error
+        # An interrupt propagates as itself, so say here that the machine needs homing.
+        log.error("machine position lost: %s; %s", lost, REHOME_ADVICE)
+
+    def _stop(self, alarms: int, resets: int) -> str | None:
+        """Feed hold, soft reset, and retract when the position is still known.
+
+        Returns:
+            Why the position is lost, or ``None`` when the machine is stopped and retracted.
+        """
+        g = self._grbl
+        timeout = self.calibration.timeouts.command_s
+        try:
+            if g.link_lost:
+                return "the link to GRBL was lost"
+            if g.unexpected_resets > resets:
+                return "GRBL reset by itself during the press"
+            lost_alarm = (
+                g.last_alarm
+                if g.alarm_count > alarms and g.last_alarm in POSITION_LOSING_ALARMS
+                else None
+            )
+            if g.critical_alarm is None:
+                with contextlib.suppress(GrblTimeout):
+                    g.hold_and_wait(timeout)
+            report = g.soft_reset(timeout)
+            if report.alarm in POSITION_LOSING_ALARMS:
+                lost_alarm = report.alarm
+            if lost_alarm is not None:
+                return f"GRBL ALARM:{lost_alarm} ({alarm_meaning(lost_alarm)})"
+            status = g.status()
+            if status.state == "Alarm":
+                g.unlock()  # an alarm that keeps position (ALARM:2 soft limit) may be unlocked
+            g.command(_PARSER_MODES)
+            self._position = workspace_position(g, self.calibration)
+            self._rise_to_safe_z()
+            return None
+        except PalpateError as cleanup_error:
+            return f"the machine could not be stopped safely ({cleanup_error})"
+
+    def _rise_to_safe_z(self) -> None:
+        """Straight up to safe z at the retract feed, if below it."""
+        assert self._position is not None
+        x, y, z = self._position
+        safe = self.calibration.press.safe_z_mm
+        if z >= safe:
+            return
+        target = (x, y, safe)
+        machine = self._guard.machine_target(self._position, target)
+        self._execute(
+            [Move("rise", self._position, target, machine, self.calibration.feeds.retract_mm_s)],
+            {},
+            "rise",
+        )
+
+    # ------------------------------------------------------------------ extras and closing
+
+    @property
+    def lost(self) -> str | None:
+        """Why the machine position is no longer trusted, or ``None`` while it is."""
+        return self._lost
+
+    @property
+    def position(self) -> Point | None:
+        """The dome tip's last known workspace position, mm (``None`` if unknown)."""
+        return self._position
+
+    @property
+    def presses(self) -> int:
+        """Presses completed."""
+        return self._presses
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able description for ``run.json``: port, firmware, settings, calibration."""
+        info = self._grbl.info
+        assert info is not None
+        c = self.calibration
+        identity = {  # what a resumed run must share: what the recorded presses mean
+            "rig": "CncRig",
+            "machine": {
+                "origin_mm": list(c.machine.origin_mm),
+                "axis_signs": list(c.machine.axis_signs),
+            },
+            "foam_surface_z_mm": c.press.foam_surface_z_mm,
+            "press_depth_mm": c.press.press_depth_mm,
+            "mm_per_px": c.camera.mm_per_px,
+            "rotation_deg": c.camera.rotation_deg,
+            "output_px": c.camera.output_px,
+        }
+        return {
+            "rig": "CncRig",
+            "identity": identity,
+            "port": self._grbl.url,
+            "firmware": {
+                "version": info.version,
+                "build": info.build.version,
+                "options": info.build.options,
+                "planner_blocks": info.build.planner_blocks,
+                "rx_buffer_size": info.build.rx_buffer_size,
+            },
+            "settings": {f"${k}": v for k, v in sorted(info.settings.items())},
+            "homed_at_start": self._homed,
+            "calibration": self.calibration.describe(),
+            "camera": self.camera.describe(),
+            "depth_model": describe_model(self.depth_model),
+        }
+
+    def artifacts(self) -> dict[str, np.ndarray]:
+        """Arrays stored once with the run: the raw reference frame."""
+        return {"reference_frame": self._reference_frame}
+
+    def close(self) -> None:
+        """Leave the sensor at safe z (when the position is known), release camera and port."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self._lost is None and self._position is not None and not self._grbl.link_lost:
+                self._rise_to_safe_z()
+        except RigError as error:
+            log.error("could not retract while closing: %s", error)
+        finally:
+            self.camera.close()
+            if self._owns_controller:
+                self._grbl.close()
+
+
+@contextlib.contextmanager
+def _deferred_interrupts() -> Iterator[None]:
+    """Hold back Ctrl-C while the machine is being stopped (only possible in the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def note(signum: int, frame: Any) -> None:
+        log.warning("still stopping the machine safely; the run ends once it has stopped")
+
+    try:
+        previous = signal.signal(signal.SIGINT, note)
+    except ValueError:
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -1,0 +1,128 @@
+"""Assemble a `CncRig` from what a user types: a port URL, a camera spec and a calibration file.
+
+Camera specs: a device index or path (``0``, ``/dev/video2``), ``dir:PATH`` (recorded frames),
+``ros:TOPIC`` (a ROS 2 image topic) or ``synthetic`` (the dry-run sensor with its own model).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import TextIO
+
+import numpy as np
+
+from explore.errors import ConfigurationError
+from explore.rig import GroundTruthSource
+from hardware.calibration import Calibration
+from hardware.camera import (
+    CropSpec,
+    DirectoryFrameSource,
+    FrameSource,
+    OpenCVCamera,
+    RosTopicSource,
+)
+from hardware.depth import DepthModel, ReplayDepthModel, load_depth_model
+from hardware.grbl import GrblController
+from hardware.rig import CncRig, workspace_position
+from hardware.synthetic import SyntheticFrameSource, SyntheticSensor, depth_from_frames
+
+__all__ = ["open_camera", "open_depth_model", "open_rig"]
+
+log = logging.getLogger(__name__)
+
+
+def open_camera(
+    spec: str,
+    calibration: Calibration,
+    controller: GrblController,
+    truth: GroundTruthSource | None = None,
+) -> FrameSource:
+    """Open the frame source ``spec`` names (see the module docstring).
+
+    Raises:
+        ConfigurationError: When the spec is empty or malformed.
+    """
+    camera = calibration.camera
+    crop = CropSpec.from_settings(camera)
+    if spec == "synthetic":
+        sensor = SyntheticSensor(
+            output_px=camera.output_px,
+            mm_per_px=camera.mm_per_px,
+            rotation_deg=camera.rotation_deg,
+            mask_radius_fraction=camera.mask_radius_fraction,
+        )
+        return SyntheticFrameSource(
+            lambda: workspace_position(controller, calibration), truth=truth, sensor=sensor
+        )
+    if spec.startswith("dir:"):
+        return DirectoryFrameSource(spec[4:], crop)
+    if spec.startswith("ros:"):
+        return RosTopicSource(spec[4:], crop, flush_frames=camera.flush_frames)
+    if spec.isdigit():
+        return OpenCVCamera(int(spec), camera)
+    if spec:
+        return OpenCVCamera(spec, camera)
+    raise ConfigurationError(
+        "--camera needs a source: 0, /dev/videoN, dir:PATH, ros:TOPIC or synthetic"
+    )
+
+
+def open_depth_model(calibration: Calibration, camera: FrameSource) -> DepthModel:
+    """The depth model: the synthetic sensor's own, or the calibration's ``[depth]``.
+
+    Raises:
+        ConfigurationError: When a real camera has no depth model configured.
+    """
+    if isinstance(camera, SyntheticFrameSource):
+        if calibration.depth.model or calibration.depth.replay_dir:
+            log.warning("--camera synthetic brings its own depth model; [depth] is not used")
+        return depth_from_frames
+    if calibration.depth.replay_dir is not None:
+        return ReplayDepthModel(calibration.depth.replay_dir)
+    if calibration.depth.model is not None:
+        return load_depth_model(calibration.depth.model)
+    raise ConfigurationError(
+        "no depth model: set [depth] model = 'module:function' (the sensor's depth model) "
+        "or replay_dir",
+        path=calibration.source,
+        key="depth",
+    )
+
+
+def open_rig(
+    port: str,
+    camera_spec: str,
+    calibration: Calibration,
+    *,
+    truth: GroundTruthSource | None = None,
+    home: bool = False,
+    reference_frame: np.ndarray | None = None,
+    wire_log: TextIO | None = None,
+) -> CncRig:
+    """Connect to GRBL on ``port``, open the camera and the depth model, and prepare the rig.
+
+    Everything opened is closed again if a later step fails.
+    """
+    controller = GrblController(
+        port, command_timeout_s=calibration.timeouts.command_s, wire_log=wire_log
+    )
+    camera: FrameSource | None = None
+    try:
+        controller.connect()
+        camera = open_camera(camera_spec, calibration, controller, truth)
+        depth = open_depth_model(calibration, camera)
+        return CncRig(
+            controller,
+            camera,
+            depth,
+            calibration,
+            truth=truth,
+            reference_frame=reference_frame,
+            home=home,
+            owns_controller=True,
+        )
+    except BaseException:
+        if camera is not None:
+            camera.close()
+        controller.close()
+        raise

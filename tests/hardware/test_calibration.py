@@ -1,0 +1,111 @@
+import json
+
+import pytest
+
+from explore.errors import ConfigurationError
+from hardware.calibration import default_calibration_path, load_calibration, parse_calibration
+
+DEFAULT = default_calibration_path().read_text()
+
+
+def _error(text: str) -> ConfigurationError:
+    with pytest.raises(ConfigurationError) as error:
+        parse_calibration(text, "rig.toml")
+    return error.value
+
+
+def _line_of(text: str, needle: str) -> int:
+    return next(i for i, line in enumerate(text.splitlines(), 1) if needle in line)
+
+
+def test_default_calibration_loads_and_describes_itself():
+    c = load_calibration(default_calibration_path())
+    assert c.press.press_z_mm == pytest.approx(0.7)
+    assert c.workspace.width == 300.0 and c.workspace.height == pytest.approx(90.4)
+    assert c.camera.exposure is None and c.camera.output_px == 640
+    assert c.depth.model is None and c.depth.replay_dir is None
+    assert len(c.sha256) == 64 and c.source.endswith("default.toml")
+    json.dumps(c.describe())
+
+
+def test_unknown_key_names_file_line_and_key():
+    text = DEFAULT.replace("dwell_s = 0.3", "dwell_s = 0.3\ndwel_s = 0.2")
+    error = _error(text)
+    assert (error.path, error.line, error.key) == (
+        "rig.toml",
+        _line_of(text, "dwel_s ="),
+        "press.dwel_s",
+    )
+    assert "unknown key" in str(error) and str(error).startswith(f"rig.toml:{error.line}:1:")
+
+
+def test_unknown_and_missing_tables():
+    error = _error(DEFAULT.replace("[timeouts]", "[timeout]"))
+    assert error.key == "timeout" and "unknown table" in str(error)
+    text = DEFAULT[: DEFAULT.index("[timeouts]")]
+    assert "missing table [timeouts]" in str(_error(text))
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "message"),
+    [
+        ("press_depth_mm = 12.0", "press_depth_mm = -1", "press.press_depth_mm", "positive"),
+        ('fourcc = "MJPG"', "fourcc = 4", "camera.fourcc", "four ASCII"),
+        ('exposure = "auto"', 'exposure = "bright"', "camera.exposure", "'auto'"),
+        ("axis_signs = [1, 1, 1]", "axis_signs = [1, 0, 1]", "machine.axis_signs", "1 or -1"),
+        ("x_mm = [0.0, 300.0]", "x_mm = [300.0, 0.0]", "workspace.x_mm", "high > low"),
+        ("output_px = 640", "output_px = 640.5", "camera.output_px", "integer"),
+        (
+            "mask_radius_fraction = 0.97",
+            "mask_radius_fraction = 1.5",
+            "camera.mask_radius_fraction",
+            "(0, 1]",
+        ),
+        ("command_s = 5.0", "command_s = true", "timeouts.command_s", "number"),
+        (
+            "origin_mm = [-350.0, -200.0, -75.0]",
+            "origin_mm = [1, 2]",
+            "machine.origin_mm",
+            "3 numbers",
+        ),
+    ],
+)
+def test_bad_values_name_their_key_and_line(old, new, key, message):
+    text = DEFAULT.replace(old, new)
+    error = _error(text)
+    assert error.key == key and message in str(error)
+    assert error.line == _line_of(text, new)
+
+
+def test_missing_key():
+    error = _error(DEFAULT.replace("retract_mm_s = 8.0", ""))
+    assert error.key == "feeds.retract_mm_s" and "missing key" in str(error)
+
+
+def test_cross_checks():
+    deep = _error(DEFAULT.replace("press_depth_mm = 12.0", "press_depth_mm = 12.5"))
+    assert deep.key == "press.press_depth_mm" and "below the envelope floor" in str(deep)
+    low = _error(DEFAULT.replace("safe_z_mm = 25.0", "safe_z_mm = 10.0"))
+    assert low.key == "press.safe_z_mm"
+    wide = _error(DEFAULT.replace("x_mm = [0.0, 300.0]", "x_mm = [0.0, 310.0]"))
+    assert wide.key == "workspace.x_mm" and "inside the envelope" in str(wide)
+
+
+def test_toml_syntax_errors_have_a_line():
+    error = _error(DEFAULT.replace("safe_z_mm = 25.0", "safe_z_mm = = 25.0"))
+    assert error.line == _line_of(DEFAULT, "safe_z_mm") and "not valid TOML" in str(error)
+
+
+def test_depth_table(tmp_path):
+    text = DEFAULT + '\n[depth]\nreplay_dir = "recorded"\n'
+    path = tmp_path / "rig.toml"
+    path.write_text(text)
+    assert load_calibration(path).depth.replay_dir == (tmp_path / "recorded").resolve()
+    both = text.replace('replay_dir = "recorded"', 'model = "a.b:c"\nreplay_dir = "recorded"')
+    assert _error(both).key == "depth.replay_dir"
+    assert _error(DEFAULT + '\n[depth]\nmodel = "no colon"\n').key == "depth.model"
+
+
+def test_unreadable_file(tmp_path):
+    with pytest.raises(ConfigurationError, match="cannot read"):
+        load_calibration(tmp_path / "missing.toml")

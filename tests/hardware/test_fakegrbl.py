@@ -1,0 +1,402 @@
+"""The emulator behaves like GRBL 1.1 on the wire (DESIGN section 6)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from hardware.fakegrbl import FakeGrbl, Faults, LinkDown
+
+
+class Wire:
+    """The host end of an emulated serial line, line by line."""
+
+    def __init__(self, **options) -> None:
+        self.board = FakeGrbl(**options)
+        self._buffer = b""
+
+    def send(self, text: str | bytes) -> None:
+        self.board.write(text.encode() if isinstance(text, str) else text)
+
+    def line(self, timeout: float = 2.0) -> str:
+        deadline = time.monotonic() + timeout
+        while b"\n" not in self._buffer:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError(f"no line; got {self._buffer!r}")
+            self._buffer += self.board.read(1, remaining)
+        raw, _, self._buffer = self._buffer.partition(b"\n")
+        return raw.rstrip(b"\r").decode("ascii", errors="replace")
+
+    def until(self, wanted: str, timeout: float = 2.0) -> list[str]:
+        """Lines up to and including the first that starts with ``wanted``."""
+        seen = []
+        while True:
+            seen.append(self.line(timeout))
+            if seen[-1].startswith(wanted):
+                return seen
+
+    def ask(self, text: str, timeout: float = 2.0) -> list[str]:
+        """Send one line; return what GRBL printed up to its ok/error (inclusive)."""
+        self.send(text + "\n")
+        seen = []
+        while True:
+            seen.append(self.line(timeout))
+            if seen[-1] == "ok" or seen[-1].startswith(("error:", "ALARM:")):
+                return seen
+
+    def status(self) -> str:
+        self.send(b"?")
+        return self.until("<")[-1]
+
+    def quiet(self, wait: float = 0.1) -> bytes:
+        """Whatever arrives within ``wait`` s."""
+        time.sleep(wait)
+        return self._buffer + self.board.read(self.board.in_waiting, 0)
+
+    def close(self) -> None:
+        self.board.close()
+
+
+@pytest.fixture
+def wire():
+    w = Wire(time_scale=0.0)
+    w.until("Grbl")
+    yield w
+    w.close()
+
+
+@pytest.fixture
+def homed():
+    w = Wire(time_scale=0.0, homed=True)
+    w.until("Grbl")
+    yield w
+    w.close()
+
+
+def test_power_up_banner_then_alarm_lock_when_homing_is_enabled(wire):
+    assert wire.line() == "[MSG:'$H'|'$X' to unlock]"
+    assert wire.status().startswith("<Alarm|MPos:0.000,0.000,0.000|")
+    assert wire.ask("G0 X-1") == ["error:9"]
+    assert wire.ask("$X") == ["[MSG:Caution: Unlocked]", "ok"]
+    assert wire.ask("G0 X-1") == ["ok"]
+
+
+def test_one_answer_per_line_including_empty_and_comment_lines(homed):
+    homed.send("G21\n\n(just a comment)\nG90 G94\n$$\nG7\n")
+    lines = homed.quiet(0.2).decode().split("\r\n")
+    assert lines.count("ok") == 5 and lines.count("error:20") == 1
+
+
+def test_build_info_and_settings(homed):
+    assert homed.ask("$I") == ["[VER:1.1h.20190825:]", "[OPT:V,15,128]", "ok"]
+    settings = homed.ask("$$")
+    assert settings[-1] == "ok"
+    assert "$130=400.000" in settings and "$20=1" in settings and "$30=1000" in settings
+
+
+@pytest.mark.parametrize(
+    ("line", "code"),
+    [
+        ("$130=-5", 4),
+        ("$0=2", 6),
+        ("$999=1", 3),
+        ("$Q", 2),
+        ("$SLEEP", 3),
+        ("$RST=x", 3),
+        ("$H1", 3),
+        ("G1 X-5", 22),  # no feed rate yet
+        ("G2 X-5 Y-5 R3 F100", 20),  # arcs are outside the emulated subset
+        ("G0 X-5 P3", 36),
+        ("G92", 26),
+        ("G80 X1", 31),
+        ("G53 G80 X1", 30),  # GRBL checks G53 before the motion mode
+        ("G10 L20 X0", 28),
+        ("G10 L3 P1 X0", 20),
+        ("G4", 28),
+        ("G1" + " X-1" * 30, 11),
+    ],
+)
+def test_error_codes(homed, line, code):
+    assert homed.ask(line)[-1] == f"error:{code}"
+
+
+def test_soft_limits_need_homing(homed):
+    assert homed.ask("$22=0") == ["ok"]
+    assert "$20=0" in homed.ask("$$")  # disabling homing forces soft limits off
+    assert homed.ask("$20=1") == ["error:10"]
+
+
+def test_soft_limit_alarm_locks_until_reset_and_keeps_position(homed):
+    homed.ask("G53 G0 X-10 Y-10 Z-10")
+    homed.send("G53 G0 X5\n")  # beyond travel: machine space is [-400, 0] in X
+    assert homed.until("ALARM") == ["ALARM:2"]
+    assert homed.line() == "[MSG:Reset to continue]"
+    homed.send("G0 X-20\n$X\n?")
+    assert homed.quiet() == b""  # nothing but a reset is serviced
+    homed.send(b"\x18")
+    # The line caught by the soft limit is answered as GRBL restarts; then the banner.
+    assert homed.until("Grbl") == ["ok", "", "Grbl 1.1h ['$' for help]"]
+    assert homed.line() == "[MSG:'$H'|'$X' to unlock]"
+    assert "MPos:-10.000,-10.000,-10.000" in homed.status()
+    assert homed.ask("$X")[-1] == "ok"
+
+
+def test_dwell_waits_for_motion_to_finish():
+    w = Wire(time_scale=0.05, homed=True)
+    try:
+        w.until("Grbl")
+        # 100 mm at 50 mm/s takes about 2.1 s on the machine, 0.1 s here.
+        w.send("G53 G1 X-101 F3000\nG4 P0.01\n")
+        start = time.monotonic()
+        assert w.line() == "ok"  # the move is planned at once
+        assert w.status().startswith("<Run")
+        assert w.line() == "ok"  # the dwell answers only once the move is done
+        elapsed = time.monotonic() - start
+        assert elapsed >= 0.09
+        assert "<Idle|MPos:-101.000,-1.000,-1.000" in w.status()
+    finally:
+        w.close()
+
+
+def test_feed_hold_decelerates_then_resumes():
+    w = Wire(time_scale=0.1, homed=True)
+    try:
+        w.until("Grbl")
+        w.ask("G53 G1 X-201 F3000")
+        time.sleep(0.1)
+        w.send(b"!")
+        states = [w.status().split("|")[0] for _ in range(3)]
+        assert states[0] in ("<Hold:1", "<Hold:0")
+        assert w.board.wait_until(lambda b: b._hold_complete, 1.0)
+        held = w.status()
+        assert held.startswith("<Hold:0")
+        time.sleep(0.05)
+        assert w.status().split("|")[1] == held.split("|")[1]  # not moving while held
+        w.send(b"~")
+        assert w.board.wait_until(lambda b: b.state == "Idle", 2.0)
+        assert np.allclose(w.board.position, [-201, -1, -1])
+    finally:
+        w.close()
+
+
+def test_reset_while_moving_is_alarm_3_and_loses_steps():
+    w = Wire(time_scale=0.1, homed=True)
+    try:
+        w.until("Grbl")
+        w.ask("G53 G1 X-201 F3000")
+        time.sleep(0.2)
+        w.send(b"\x18")
+        assert w.until("Grbl") == ["ALARM:3", "", "Grbl 1.1h ['$' for help]"]
+        assert w.line() == "[MSG:'$H'|'$X' to unlock]"
+        # The axes coasted on past the counted steps: MPos no longer says where they are.
+        assert np.linalg.norm(w.board.true_position - w.board.position) > 0.5
+    finally:
+        w.close()
+
+
+def test_reset_after_a_completed_hold_keeps_position():
+    w = Wire(time_scale=0.1, homed=True)
+    try:
+        w.until("Grbl")
+        w.ask("G53 G1 X-201 F3000")
+        time.sleep(0.1)
+        w.send(b"!")
+        assert w.board.wait_until(lambda b: b._hold_complete, 1.0)
+        w.send(b"\x18")
+        assert w.until("Grbl")[0] == ""  # no alarm: the axes were at rest
+        assert w.status().startswith("<Idle")
+        assert np.allclose(w.board.true_position, w.board.position)
+    finally:
+        w.close()
+
+
+def test_stray_ok_of_an_interrupted_dwell_comes_before_the_banner():
+    w = Wire(time_scale=0.1, homed=True)
+    try:
+        w.until("Grbl")
+        w.send("G53 G1 X-201 F3000\nG4 P0.01\n")
+        assert w.line() == "ok"
+        time.sleep(0.05)
+        w.send(b"\x18")
+        assert w.until("Grbl") == ["ALARM:3", "ok", "", "Grbl 1.1h ['$' for help]"]
+    finally:
+        w.close()
+
+
+def test_homing_takes_time_and_sends_no_status_until_done():
+    w = Wire(time_scale=0.02)
+    try:
+        w.until("Grbl")
+        w.line()
+        w.send("$H\n")
+        time.sleep(0.02)
+        w.send(b"?")
+        assert w.quiet(0.05) == b""  # no status report while homing
+        lines = w.until("ok", timeout=5.0)
+        assert lines[-1] == "ok"
+        # The deferred status request is answered once homing is done.
+        assert w.line().startswith("<Idle|MPos:-1.000,-1.000,-1.000")
+    finally:
+        w.close()
+
+
+def test_jog_locks_out_gcode_and_can_be_cancelled():
+    w = Wire(time_scale=0.2, homed=True)
+    try:
+        w.until("Grbl")
+        assert w.ask("$J=G91 X-100 F3000") == ["ok"]
+        assert w.status().startswith("<Jog")
+        assert w.ask("G0 X-5") == ["error:9"]
+        assert w.ask("$J=G91 X-1000 F3000") == ["error:15"]  # beyond travel: refused, no alarm
+        w.send(b"\x85")
+        assert w.board.wait_until(lambda b: b.state == "Idle", 2.0)
+        stopped = w.board.position[0]
+        assert -101 < stopped < -1
+        assert w.ask("$J=G21 G91 X-1 F600") == ["ok"]  # G21/G91 allowed in a jog
+        assert w.ask("$J=G1 X-1 F600")[-1] == "error:16"
+        assert w.ask("$J=X-1")[-1] == "error:22"
+    finally:
+        w.close()
+
+
+def test_restore_defaults_answers_then_resets(homed):
+    homed.ask("$130=300")
+    assert homed.ask("$RST=$") == ["[MSG:Restoring defaults]", "ok"]
+    assert homed.until("Grbl")[-1] == "Grbl 1.1h ['$' for help]"
+    assert "$130=400.000" in homed.ask("$$")
+
+
+def test_work_offsets_wco_and_reset(homed):
+    homed.ask("G53 G0 X-100 Y-50 Z-10")
+    homed.ask("G10 L20 P1 X0 Y0 Z0")  # G54 here (stored, survives resets)
+    homed.ask("G92 X10")  # and a temporary offset (cleared by a reset)
+    reports = [homed.status() for _ in range(12)]
+    wco = [r for r in reports if "WCO:" in r]
+    assert wco and "WCO:-110.000,-50.000,-10.000" in wco[0]
+    homed.send(b"\x18")
+    homed.until("Grbl")
+    after = homed.status()
+    assert "WCO:-100.000,-50.000,-10.000" in after  # G92 gone, G54 kept
+
+
+def test_inches_and_wpos_reports(homed):
+    homed.ask("$13=1")
+    homed.ask("$10=0")
+    homed.ask("G53 G0 X-25.4")
+    report = homed.status()
+    assert report.startswith("<Idle|WPos:-1.0000,-0.0394,-0.0394")
+
+
+def test_g20_inch_moves_and_g91_relative(homed):
+    homed.ask("G20 G91 G0 X-1")
+    assert np.allclose(homed.board.position, [-26.4, -1, -1])
+    homed.ask("G21 G90 G53 G0 X-10")
+    assert np.allclose(homed.board.position, [-10, -1, -1])
+
+
+def test_check_mode_parses_without_moving_and_resets_when_left(homed):
+    assert homed.ask("$C") == ["[MSG:Enabled]", "ok"]
+    homed.ask("G53 G0 X-50")
+    assert np.allclose(homed.board.position, [-1, -1, -1])
+    assert homed.ask("$C") == ["[MSG:Disabled]", "ok"]
+    assert homed.until("Grbl")[-1].startswith("Grbl")
+
+
+def test_receive_buffer_drops_bytes_past_its_size():
+    w = Wire(time_scale=0.0, homed=True)
+    try:
+        w.until("Grbl")
+        w.board.close()  # stop the firmware so nothing drains the buffer
+        board = w.board
+        board._closed = False
+        board.write(b"G4P0\n" * 40)
+        assert len(board._rx) == 127 and board.dropped_bytes == 200 - 127
+        board._closed = True
+    finally:
+        w.close()
+
+
+def test_planner_full_delays_the_ok():
+    w = Wire(time_scale=0.05, homed=True)
+    try:
+        w.until("Grbl")
+        w.ask("G1 X-2 F600")
+        # 18 moves of 10 mm (1 s each on the machine, 50 ms here) in 126 bytes of buffer.
+        w.send("".join("G1X-12\n" if i % 2 == 0 else "G1X-2\n" for i in range(18)))
+        time.sleep(0.02)
+        assert w.quiet(0.0).count(b"ok") == 15  # 15 planner blocks; the rest wait for room
+        assert w.board.wait_until(lambda b: len(b.lines) == 19 and b.state == "Idle", 5.0)
+        assert w.board.dropped_bytes == 0
+    finally:
+        w.close()
+
+
+def test_fault_alarm_halfway_through_a_move():
+    w = Wire(time_scale=0.0, homed=True, faults=Faults(alarm_at=2, alarm_code=1))
+    try:
+        w.until("Grbl")
+        assert w.ask("G53 G0 X-1") == ["ok"]  # line 1
+        w.send("G53 G1 X-101 F3000\n")  # line 2: halfway, a hard limit
+        assert w.until("ALARM") == ["ok", "ALARM:1"]
+        assert w.line() == "[MSG:Reset to continue]"
+        assert np.allclose(w.board.position, [-51, -1, -1])
+    finally:
+        w.close()
+
+
+def test_fault_stall_is_unanswered_but_realtime_works(homed):
+    w = Wire(time_scale=0.0, homed=True, faults=Faults(stall_at=2))
+    try:
+        w.until("Grbl")
+        w.ask("G21")
+        w.send("G90\nG91\n")
+        assert w.status().startswith("<Idle")  # realtime still answered ...
+        assert b"ok" not in w.quiet()  # ... but the lines are not
+        w.send(b"\x18")
+        assert w.until("Grbl")[0] == "ok"  # the stuck line is answered by the reset
+    finally:
+        w.close()
+
+
+def test_fault_garbage_and_disconnect():
+    w = Wire(time_scale=0.0, homed=True, faults=Faults(garbage_at=(1,), disconnect_at=3, seed=4))
+    try:
+        w.until("Grbl")
+        w.send("G21\n")
+        first = w.line()
+        assert first != "ok" and "\ufffd" in first  # a line of bytes >= 0x80
+        assert w.line() == "ok"
+        assert w.ask("G21") == ["ok"]
+        w.send("G90\n")
+        assert w.board.wait_until(lambda b: b.disconnected, 1.0)
+        with pytest.raises(LinkDown):
+            w.board.write(b"?")
+        with pytest.raises(LinkDown):
+            w.board.read(1, 0.01)
+    finally:
+        w.close()
+
+
+def test_hard_limit_switch_when_enabled(homed):
+    homed.ask("$20=0")
+    homed.ask("$21=1")
+    homed.send("G53 G0 X5\n")  # past the X switch at 0
+    assert homed.until("ALARM")[-1] == "ALARM:1"
+    assert homed.board.position[0] == pytest.approx(0.0)
+
+
+def test_reset_during_homing_is_alarm_6():
+    w = Wire(time_scale=0.05)
+    try:
+        w.until("Grbl")
+        w.line()
+        w.send("$H\n")
+        time.sleep(0.05)
+        w.send(b"\x18")
+        assert w.until("Grbl") == ["ALARM:6", "ok", "", "Grbl 1.1h ['$' for help]"]
+        assert w.line() == "[MSG:'$H'|'$X' to unlock]"
+    finally:
+        w.close()

@@ -1,0 +1,304 @@
+"""CncRig against the emulator: the press cycle, and every way it can go wrong."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import threading
+from typing import Any
+
+import numpy as np
+import pytest
+
+from explore.errors import ConfigurationError, WorkspaceError
+from explore.rig import Rig, Touch
+from hardware import CncRig
+from hardware.camera import Frame
+from hardware.errors import GrblAlarm, GrblTimeout, PositionLost
+from hardware.fakegrbl import Faults
+from hardware.rig import _deferred_interrupts, workspace_position
+from hardware.synthetic import SyntheticFrameSource, SyntheticSensor, depth_from_frames
+from tests.hardware.conftest import Beads, board, connect
+
+
+def make_rig(
+    calibration,
+    url="fake://?speed=0&homed=1",
+    *,
+    truth=None,
+    camera=None,
+    home=False,
+    **controller_options,
+) -> CncRig:
+    grbl = connect(url, **controller_options)
+    if camera is None:
+        sensor = SyntheticSensor(mm_per_px=calibration.camera.mm_per_px)
+        camera = SyntheticFrameSource(
+            lambda: workspace_position(grbl, calibration), truth=truth, sensor=sensor
+        )
+    try:
+        return CncRig(
+            grbl,
+            camera,
+            depth_from_frames,
+            calibration,
+            truth=truth,
+            home=home,
+            owns_controller=True,
+        )
+    except BaseException:
+        grbl.close()
+        raise
+
+
+def inject(rig: CncRig, offset: int, **faults: Any) -> None:
+    """Arm a fault for the line ``offset`` lines from now (1 = the next line sent)."""
+    fake = board(rig._grbl)
+    now = len(fake.lines)
+    fake.faults = Faults(**{k: now + offset if k.endswith("_at") else v for k, v in faults.items()})
+
+
+def gcode_after(rig: CncRig, start: int) -> list[str]:
+    return [line for line in board(rig._grbl).lines[start:] if not line.startswith("$")]
+
+
+def test_press_cycle_on_the_wire(calibration):
+    rig = make_rig(calibration, truth=Beads([(100.0, 40.0)]))
+    try:
+        assert isinstance(rig, Rig)
+        assert rig.position == pytest.approx((349.0, 199.0, 74.0))  # homed, above safe z
+        start = len(board(rig._grbl).lines)
+        touch = rig.press(100.0, 40.0)
+        assert gcode_after(rig, start) == [
+            "G53 G1 X-250.000 Y-160.000 Z-1.000 F2400.0",  # travel level at the homed height
+            "G53 G1 X-250.000 Y-160.000 Z-50.000 F2400.0",  # down to safe z
+            "G53 G1 X-250.000 Y-160.000 Z-74.300 F120.0",  # the press, at the press feed
+            "G4 P0.01",  # sync: at depth
+            "G53 G1 X-250.000 Y-160.000 Z-50.000 F480.0",  # retract
+            "G4 P0.01",
+        ]
+        assert isinstance(touch, Touch)
+        assert (touch.x, touch.y, touch.press_depth) == (100.0, 40.0, 12.0)
+        assert touch.mm_per_px == calibration.camera.mm_per_px and touch.shape == (640, 640)
+        assert touch.meta["machine_mm"] == [-250.0, -160.0, -74.3]
+        assert touch.meta["workspace_mm"] == pytest.approx([100.0, 40.0, 0.7])
+        assert touch.meta["frame_timestamp_s"] >= touch.meta["at_depth_s"]
+        assert np.abs(touch.depth - touch.reference)[touch.valid].max() > 2.0  # the bead
+        json.dumps(touch.meta)
+        start = len(board(rig._grbl).lines)
+        rig.press(150.0, 40.0)  # from safe z: travel, press, retract
+        assert gcode_after(rig, start)[0] == "G53 G1 X-200.000 Y-160.000 Z-50.000 F2400.0"
+        assert rig.presses == 2
+    finally:
+        rig.close()
+
+
+def test_press_outside_the_workspace_moves_nothing(calibration):
+    rig = make_rig(calibration)
+    try:
+        before = len(board(rig._grbl).lines)
+        for x, y in [(-0.5, 10.0), (10.0, 91.0), (np.nan, 1.0), (1.0, np.inf)]:
+            with pytest.raises(WorkspaceError):
+                rig.press(x, y)
+        assert len(board(rig._grbl).lines) == before
+    finally:
+        rig.close()
+
+
+def test_alarm_in_the_middle_of_a_press_stops_and_asks_for_homing(calibration):
+    rig = make_rig(calibration)
+    try:
+        rig.press(100.0, 40.0)
+        inject(rig, 2, alarm_at=0, alarm_code=1)  # travel (1), press (2): halfway down
+        with pytest.raises(PositionLost, match="ALARM:1") as error:
+            rig.press(120.0, 40.0)
+        assert "home the machine" in str(error.value) and "--resume" in str(error.value)
+        assert isinstance(error.value.__cause__, GrblAlarm)
+        assert rig.position is None
+        sent = len(board(rig._grbl).lines)
+        with pytest.raises(PositionLost):
+            rig.press(130.0, 40.0)
+        assert len(board(rig._grbl).lines) == sent  # nothing more is sent to the machine
+        assert rig._grbl.status().state == "Alarm"
+    finally:
+        rig.close()
+
+
+def test_soft_limit_alarm_keeps_position_unlocks_and_retracts(calibration):
+    rig = make_rig(calibration, "fake://?speed=0&homed=1&set=20:0")  # soft limits off at start
+    try:
+        rig.press(100.0, 40.0)
+        fake = board(rig._grbl)
+        fake.settings[20], fake.settings[130] = 1, 200.0  # behind the rig's back
+        with pytest.raises(GrblAlarm) as error:
+            rig.press(0.0, 40.0)  # machine X -350 is now beyond travel
+        assert error.value.code == 2 and not error.value.position_lost
+        assert rig.position == pytest.approx((100.0, 40.0, 25.0))  # kept, at safe z
+        assert rig._grbl.status().state == "Idle"  # unlocked after the reset
+        fake.settings[130] = 400.0
+        assert rig.press(0.0, 40.0).x == 0.0  # and usable again
+    finally:
+        rig.close()
+
+
+def test_a_command_that_never_gets_an_answer(calibration):
+    rig = make_rig(calibration, command_timeout_s=0.3)
+    try:
+        rig.press(100.0, 40.0)
+        inject(rig, 2, stall_at=0)  # the press line is never answered
+        with pytest.raises(GrblTimeout):
+            rig.press(120.0, 40.0)
+        # Held, reset (its stray ok discarded) and still at safe z: the position is known.
+        assert rig.position == pytest.approx((120.0, 40.0, 25.0))
+        assert rig._grbl.ignored_lines == 0
+        assert rig.press(120.0, 40.0).x == 120.0
+    finally:
+        rig.close()
+
+
+def test_disconnect_mid_press_loses_the_position(calibration):
+    rig = make_rig(calibration)
+    try:
+        rig.press(100.0, 40.0)
+        inject(rig, 2, disconnect_at=0)
+        with pytest.raises(PositionLost, match="link to GRBL was lost"):
+            rig.press(120.0, 40.0)
+        with pytest.raises(PositionLost):
+            rig.press(120.0, 40.0)
+    finally:
+        rig.close()
+
+
+class _InterruptOnSync:
+    """A wire log that raises Ctrl-C in the main thread when the press's sync is sent."""
+
+    def __init__(self) -> None:
+        self.armed = False
+        self.text: list[str] = []
+
+    def write(self, text: str) -> None:
+        self.text.append(text)
+        if self.armed and "> G4" in text and threading.current_thread() is threading.main_thread():
+            self.armed = False
+            raise KeyboardInterrupt
+
+    def flush(self) -> None:
+        pass
+
+
+def test_ctrl_c_during_motion_holds_resets_and_keeps_position(calibration):
+    log = _InterruptOnSync()
+    rig = make_rig(calibration, "fake://?speed=0.05&homed=1", wire_log=log)
+    try:
+        log.armed = True
+        with pytest.raises(KeyboardInterrupt):
+            rig.press(100.0, 40.0)  # interrupted while travelling
+        fake = board(rig._grbl)
+        assert np.allclose(
+            fake.true_position, fake.position
+        )  # held before the reset: no lost steps
+        assert rig.position is not None and rig.position[2] >= calibration.press.safe_z_mm
+        assert rig.position[0] > 101.0  # stopped on the way, short of the press point
+        assert any("> b'!'" in line for line in log.text) and any(
+            "> b'\\x18'" in line for line in log.text
+        )
+        assert rig.press(100.0, 40.0).x == 100.0
+    finally:
+        rig.close()
+
+
+class _InterruptingCamera:
+    """Frames of nothing; raises Ctrl-C on the given capture."""
+
+    def __init__(self, at: int) -> None:
+        self.at, self.count = at, 0
+        self.mask = np.ones((64, 64), bool)
+        self.closed = False
+
+    def capture(self, *, after_s: float, timeout_s: float) -> Frame:
+        self.count += 1
+        if self.count == self.at:
+            raise KeyboardInterrupt
+        return Frame(np.zeros((64, 64), np.uint8), after_s, self.count - 1, "test")
+
+    def close(self) -> None:
+        self.closed = True
+
+    def describe(self) -> dict:
+        return {"kind": "test"}
+
+
+def test_ctrl_c_at_depth_retracts_the_sensor(calibration):
+    camera = _InterruptingCamera(at=3)  # 1: the reference, 2: first press, 3: second press
+    rig = make_rig(calibration, camera=camera)
+    try:
+        rig.press(100.0, 40.0)
+        with pytest.raises(KeyboardInterrupt):
+            rig.press(120.0, 40.0)
+        assert board(rig._grbl).position[2] == pytest.approx(-50.0)  # back at safe z
+        assert rig.position == pytest.approx((120.0, 40.0, 25.0))
+    finally:
+        rig.close()
+    assert camera.closed
+
+
+def test_power_up_alarm_needs_homing(calibration):
+    with pytest.raises(PositionLost, match="Alarm"):
+        make_rig(calibration, "fake://?speed=0")
+    rig = make_rig(calibration, "fake://?speed=0", home=True)
+    try:
+        assert rig.describe()["homed_at_start"] is True
+        assert rig.press(10.0, 10.0).x == 10.0
+    finally:
+        rig.close()
+
+
+def test_envelope_beyond_grbl_travel_is_a_calibration_error(calibration):
+    shifted = dataclasses.replace(
+        calibration,
+        machine=dataclasses.replace(calibration.machine, origin_mm=(-150.0, -200.0, -75.0)),
+    )
+    with pytest.raises(ConfigurationError, match="unreachable") as error:
+        make_rig(shifted)
+    assert error.value.key == "machine.origin_mm"
+
+
+def test_describe_artifacts_and_ground_truth(calibration):
+    truth = Beads([(100.0, 40.0)])
+    rig = make_rig(calibration, truth=truth)
+    try:
+        description = rig.describe()
+        json.dumps(description)
+        assert description["port"].startswith("fake://")
+        assert description["firmware"]["build"] == "1.1h.20190825"
+        assert description["settings"]["$130"] == 400.0
+        assert description["calibration"]["sha256"] == calibration.sha256
+        assert description["depth_model"] == "hardware.synthetic:depth_from_frames"
+        reference = rig.artifacts()["reference_frame"]
+        assert np.array_equal(reference, rig.camera.reference_image)  # captured out of contact
+        grid = rig.workspace.grid(5.0)
+        assert rig.ground_truth(grid).beads.any()
+    finally:
+        rig.close()
+    bare = make_rig(calibration)
+    try:
+        assert not hasattr(bare, "ground_truth")
+    finally:
+        bare.close()
+
+
+def test_close_releases_everything_and_is_idempotent(calibration):
+    rig = make_rig(calibration)
+    rig.press(100.0, 40.0)
+    rig.close()
+    rig.close()
+    assert rig._grbl.link_lost is False and rig._grbl._port is None
+
+
+def test_ctrl_c_is_held_back_while_the_machine_is_being_stopped():
+    before = signal.getsignal(signal.SIGINT)
+    with _deferred_interrupts():
+        os.kill(os.getpid(), signal.SIGINT)  # noted in the log, not raised
+    assert signal.getsignal(signal.SIGINT) is before
