@@ -309,8 +309,6 @@ def _configuration_path(spec: str) -> Path:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from threadpoolctl import threadpool_limits
-
     from sim import SimRig
     from sim.plate import BeadConfiguration
 
@@ -326,27 +324,26 @@ def _run(args: argparse.Namespace) -> int:
         f"budget {budget.prior}+{budget.exploration}+{budget.mapping}; runs in {out}"
     )
     results = []
-    with threadpool_limits(limits=1, user_api="blas"):
-        for name, policy in policies:
-            run_dir = out / name if len(policies) > 1 else out
-            progress = _Progress(budget.total, name)
-            started = time.perf_counter()
-            try:
-                with SimRig(configuration, seed=args.seed) as rig:
-                    result = run_episode(
-                        rig,
-                        policy,
-                        seed=args.seed,
-                        budget=budget,
-                        settings=settings,
-                        run_dir=run_dir,
-                        on_step=progress,
-                        resume=args.resume,
-                    )
-            finally:
-                progress.close()
-            results.append((name, result, time.perf_counter() - started))
-            print(f"{name}: {len(result.steps)} presses -> {run_dir}")
+    for name, policy in policies:
+        run_dir = out / name if len(policies) > 1 else out
+        progress = _Progress(budget.total, name)
+        started = time.perf_counter()
+        try:
+            with SimRig(configuration, seed=args.seed) as rig:
+                result = run_episode(
+                    rig,
+                    policy,
+                    seed=args.seed,
+                    budget=budget,
+                    settings=settings,
+                    run_dir=run_dir,
+                    on_step=progress,
+                    resume=args.resume,
+                )
+        finally:
+            progress.close()
+        results.append((name, result, time.perf_counter() - started))
+        print(f"{name}: {len(result.steps)} presses -> {run_dir}")
     print(_summary_table(results))
     return 0
 

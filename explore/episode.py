@@ -9,7 +9,8 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ from typing import Any
 import cv2
 import numpy as np
 import scipy
+from threadpoolctl import threadpool_limits
 
 from explore import __version__
 from explore.errors import ConfigurationError, DataError
@@ -115,6 +117,10 @@ class EpisodeSettings:
         save_images: Store each press's depth image in the run directory.
         snapshots: Press counts at which to keep the maps; None for `default_snapshots`.
         time_model: Rig-time estimate of a press cycle.
+        blas_threads: BLAS threads while the episode runs (None leaves the process's setting).
+            One is faster for the classifier's small matrices on a few cores, keeps parallel
+            episodes from oversubscribing the machine, and fixes the summation order, so a
+            resumed run reproduces the same floats.
     """
 
     perception: PerceptionParams = field(default_factory=PerceptionParams)
@@ -125,6 +131,7 @@ class EpisodeSettings:
     save_images: bool = True
     snapshots: tuple[int, ...] | None = None
     time_model: RigTimeModel = field(default_factory=RigTimeModel)
+    blas_threads: int | None = 1
 
     def __post_init__(self) -> None:
         for name in ("candidate_step_mm", "metric_step_mm"):
@@ -133,6 +140,8 @@ class EpisodeSettings:
                 raise ConfigurationError(f"{name} must be a positive number of mm, got {value!r}")
         if self.metrics_every < 1:
             raise ConfigurationError(f"metrics_every must be >= 1, got {self.metrics_every!r}")
+        if self.blas_threads is not None and self.blas_threads < 1:
+            raise ConfigurationError(f"blas_threads must be >= 1, got {self.blas_threads!r}")
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-able form (the run directory checks it on resume)."""
@@ -316,13 +325,23 @@ def run_episode(
         _write_extras(run, rig, truth, resume)
     runner = _Runner(rig, policy, episode, run, stored, replay, on_step)
     started = time.perf_counter()
-    state = episode.plan()
-    while state is not None:
-        state = runner.step(state)
+    with _blas_threads(settings.blas_threads):
+        state = episode.plan()
+        while state is not None:
+            state = runner.step(state)
     result = EpisodeResult.from_episode(episode, seed, policy, runner.steps, replay, run)
     if run is not None:
         write_result(run, result, time.perf_counter() - started)
     return result
+
+
+@contextmanager
+def _blas_threads(limit: int | None) -> Iterator[None]:
+    if limit is None:
+        yield
+        return
+    with threadpool_limits(limits=limit, user_api="blas"):
+        yield
 
 
 def policy_generator(seed: int) -> np.random.Generator:

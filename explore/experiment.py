@@ -336,11 +336,9 @@ def _executor(engine: str, workers: int, scheduler: str | None) -> Iterator[cf.E
 
 def run_one(spec: EpisodeSpec, run_dir: str, rig_factory: RigFactory) -> EpisodeSummary:
     """Run (or resume) one episode into ``run_dir`` and summarize it; the task every engine runs."""
-    from threadpoolctl import threadpool_limits
-
     resume = (Path(run_dir) / "run.json").is_file()
     started = time.perf_counter()
-    with threadpool_limits(limits=1, user_api="blas"), rig_factory(spec) as rig:
+    with rig_factory(spec) as rig:
         result = run_episode(
             rig,
             spec.policy.build(),
