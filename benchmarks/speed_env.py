@@ -2,10 +2,12 @@
 
 A random agent and the proposed policy (as an agent) play whole default episodes (8 + 16 + 128
 presses, 640 x 640 sensor, 0.5 mm metric grid, 64 x 64 deformation); `run_episode` with the
-same policy, configuration and seed gives the per-stage times of the same work. A reduced
-setting (160 px sensor, 1 mm metric grid) is timed for contrast. Writes benchmarks/results/.
+same policy, rig and seed gives the per-stage times of the same work. "cold" is a new
+configuration's first episode (its relief tiles are rendered as it goes), "warm" a later one. A
+reduced setting (160 px sensor, 1 mm metric grid) is timed for contrast. Each row keeps the
+fastest of --repeats runs. Writes benchmarks/results/speed_env.json.
 
-    python benchmarks/speed_env.py [--seed 0]
+    python benchmarks/speed_env.py [--seed 0] [--repeats 2]
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import platform
 import resource
 import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +29,7 @@ import numpy as np
 import sim  # noqa: F401 - registers palpate/EmbeddedBeads-v0
 from explore.episode import EpisodeSettings, run_episode
 from explore.policies import ProposedPolicy
-from sim import SensorParams, SimRig
+from sim import SensorParams
 from sim.env import ENV_ID, PolicyAgent
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -73,16 +76,16 @@ def summary(reset_s: float, steps: list[float], choose: list[float]) -> dict[str
     }
 
 
-def reference(env: gymnasium.Env, seed: int, sensor: SensorParams) -> dict[str, Any]:
-    """`run_episode` on the env's configuration and seed: presses per second and stage times."""
-    rig = SimRig(env.unwrapped.rig.configuration, seed=seed, sensor=sensor)
+def reference(env: gymnasium.Env, seed: int) -> dict[str, Any]:
+    """`run_episode` on the env's own (warm) rig and seed: presses per second, stage times."""
     start = time.perf_counter()
-    result = run_episode(rig, ProposedPolicy(), seed=seed, settings=env.unwrapped.settings)
+    result = run_episode(
+        env.unwrapped.rig, ProposedPolicy(), seed=seed, settings=env.unwrapped.settings
+    )
     wall = time.perf_counter() - start
-    rig.close()
     stages = ("plan_s", "press_s", "perceive_s", "fit_s", "metrics_s")
     return {
-        "presses_per_s": len(result.steps) / wall,
+        "steps_per_s": len(result.steps) / wall,
         "stage_ms_mean": {
             name: 1000.0 * statistics.mean(s.timing.get(name, 0.0) for s in result.steps)
             for name in stages
@@ -90,26 +93,45 @@ def reference(env: gymnasium.Env, seed: int, sensor: SensorParams) -> dict[str, 
     }
 
 
+def fastest(run: Callable[[], dict[str, Any]], repeats: int) -> dict[str, Any]:
+    """The fastest of ``repeats`` runs: the machine is shared, and slowdowns are not the code's."""
+    return max((run() for _ in range(repeats)), key=lambda row: row["steps_per_s"])
+
+
+def rows_of(kwargs: dict[str, Any], seed: int, repeats: int, full: bool) -> dict[str, Any]:
+    """Cold and warm random-agent episodes; with ``full``, the proposed agent and run_episode."""
+
+    def cold() -> dict[str, Any]:
+        env = gymnasium.make(ENV_ID, **kwargs)
+        row = play(env, None, seed)
+        env.close()
+        return row
+
+    rows = {"random_cold": fastest(cold, repeats)}
+    env = gymnasium.make(ENV_ID, **kwargs)
+    play(env, None, seed)  # renders the relief tiles the later episodes reuse
+    rows["random_warm"] = fastest(lambda: play(env, None, seed), repeats)
+    if full:
+        agent = PolicyAgent(ProposedPolicy())
+        rows["proposed_warm"] = fastest(lambda: play(env, agent, seed), repeats)
+        rows["run_episode_proposed_warm"] = fastest(lambda: reference(env, seed), repeats)
+    env.close()
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    parser.add_argument("--repeats", type=int, default=2, help="runs per row, fastest kept")
     args = parser.parse_args()
-    rows: dict[str, Any] = {}
-    default = gymnasium.make(ENV_ID)
-    # A new configuration's first episode also renders its relief tiles (the cost of every
-    # episode when each reset draws a new configuration); later ones on it reuse them.
-    rows["default_random_cold"] = play(default, None, args.seed)
-    rows["default_random"] = play(default, None, args.seed)
-    rows["default_proposed"] = play(default, PolicyAgent(ProposedPolicy()), args.seed)
-    rows["run_episode_proposed"] = reference(default, args.seed, default.unwrapped.sensor)
-    default.close()
-    reduced = gymnasium.make(ENV_ID, **REDUCED)
-    rows["reduced_random_cold"] = play(reduced, None, args.seed)
-    rows["reduced_random"] = play(reduced, None, args.seed)
-    reduced.close()
+    rows = {
+        "default": rows_of({}, args.seed, args.repeats, full=True),
+        "reduced": rows_of(REDUCED, args.seed, args.repeats, full=False),
+    }
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
         "seed": args.seed,
+        "repeats": args.repeats,
         "numpy": np.__version__,
         "gymnasium": gymnasium.__version__,
         "rows": rows,
@@ -118,9 +140,9 @@ def main() -> None:
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / "speed_env.json"
     path.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
-    for name, row in rows.items():
-        rate = row.get("steps_per_s", row.get("presses_per_s"))
-        print(f"{name:22s} {rate:6.2f} steps/s")
+    for setting, group in rows.items():
+        for name, row in group.items():
+            print(f"{setting:8s} {name:26s} {row['steps_per_s']:6.2f} steps/s")
     print(f"wrote {path}")
 
 

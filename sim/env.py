@@ -10,6 +10,7 @@ import inspect
 import logging
 import math
 from collections.abc import Mapping
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, fields
 from os import PathLike
 from typing import Any, TypeVar
@@ -18,6 +19,7 @@ import cv2
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from threadpoolctl import ThreadpoolController
 
 from explore.episode import Budget, Episode, EpisodeSettings, policy_generator
 from explore.errors import ConfigurationError, PalpateError, WorkspaceError
@@ -114,7 +116,8 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         sensor: Sensor parameters (a `SensorParams` or a mapping of its fields).
         settings: Perception, classifier and grids (an `EpisodeSettings` or a mapping of its
             fields). The reward needs the metrics at every press, so ``metrics_every`` is not
-            used; images and snapshots are not kept.
+            used; images and snapshots are not kept. ``blas_threads`` holds for the env's work
+            (one thread by default, as in `run_episode`).
         plate: Plate geometry (the paper's by default).
         configuration: Bead configuration (or plate file) of every episode; None draws one per
             reset.
@@ -165,6 +168,7 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             None if configuration is None else _load_configuration(configuration, self.plate)
         )
         self.variance_high = _variance_bound(self.settings)
+        self._threadpools = ThreadpoolController()
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float64)
         self.observation_space = self._observation_space()
         self._rig: SimRig | None = None
@@ -232,12 +236,26 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             The first observation and an info dict with the episode ``seed``, the
             ``configuration`` (plate file text), ``beads``, the ``next_phase`` and the
             no-data ``metrics``.
+
+        Raises:
+            ConfigurationError: A bad seed, an unknown option, or an unreadable plate file.
         """
+        if seed is not None and (
+            isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
+        ):
+            raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
         super().reset(seed=seed)
         configuration = _reset_configuration(options, self.plate) or self.configuration
         episode_seed = int(self.np_random.integers(_SEED_RANGE)) if seed is None else int(seed)
         if configuration is None:
             configuration = generate(self.np_random, plate=self.plate, **self.generator)
+        with self.blas_limit():
+            return self._start(configuration, episode_seed)
+
+    def _start(
+        self, configuration: BeadConfiguration, episode_seed: int
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Open the episode of ``configuration`` and ``episode_seed``; the reset's return."""
         rig = self._rig_for(configuration, episode_seed)
         truth = rig.ground_truth(self.workspace.grid(self.settings.metric_step_mm))
         self._episode = Episode(self.workspace, self.budget, self.settings, truth)
@@ -272,6 +290,13 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         if state is None:
             raise EnvStateError("the press budget is spent: call reset to start a new episode")
         unit = _check_action(action)
+        with self.blas_limit():
+            return self._press(episode, state, unit)
+
+    def _press(
+        self, episode: Episode, state: PlanningState, unit: np.ndarray
+    ) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        """Press at the checked action ``unit`` and absorb the touch; the step's return."""
         x, y = (float(v) for v in self.workspace.from_unit((unit + 1.0) / 2.0)[0])
         touch = self.rig.press(x, y)
         perception = perceive(touch, self.settings.perception)
@@ -308,7 +333,8 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         episode = self.episode
         if self.render_mode == "depth_array":
             return self._deformation.copy()
-        probability, variance = episode.maps()
+        with self.blas_limit():
+            probability, variance = episode.maps()
         assert episode.truth is not None  # the env always knows the simulated ground truth
         rings = _ring_pixels(np.array(episode.presses).reshape(-1, 2), episode.grid)
         truth = episode.truth.mask(self.mask).astype(float)
@@ -322,6 +348,17 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         self._rig, self._episode, self._state = None, None, None
 
     # ------------------------------------------------------------------ helpers
+
+    def blas_limit(self) -> AbstractContextManager[Any]:
+        """A context holding BLAS to ``settings.blas_threads`` threads, as `run_episode` does.
+
+        The env's own calls run inside it; an agent that calls into the method (a policy's
+        choice) should too, to compute the same floats as `run_episode`.
+        """
+        limit = self.settings.blas_threads
+        if limit is None:
+            return nullcontext()
+        return self._threadpools.limit(limits=limit, user_api="blas")
 
     def action_for(self, x: float, y: float) -> np.ndarray:
         """The float64 action that presses at (x, y) mm.
@@ -407,7 +444,8 @@ class PolicyAgent:
         state = base.planning_state
         if state is None:
             raise EnvStateError("the press budget is spent: nothing left to choose")
-        x, y = self.policy.choose(state)
+        with base.blas_limit():
+            x, y = self.policy.choose(state)
         return base.action_for(x, y)
 
 

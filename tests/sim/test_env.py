@@ -5,6 +5,7 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from threadpoolctl import threadpool_info, threadpool_limits
 
 import sim  # noqa: F401 - registers the environment
 from explore import ConfigurationError, WorkspaceError
@@ -129,6 +130,9 @@ def test_reset_options_and_files_are_checked(tmp_path):
         env.reset(options={"configuration": bad})
     with pytest.raises(ConfigurationError, match="configuration"):
         env.reset(options={"configuration": 42})
+    for seed in (-1, 1.5, True):
+        with pytest.raises(ConfigurationError, match="seed"):
+            env.reset(seed=seed)
 
 
 @pytest.mark.parametrize(
@@ -150,7 +154,7 @@ def test_bad_actions_are_rejected_and_nothing_is_pressed(action):
     env.reset(seed=0)
     with pytest.raises(ActionError, match="action") as caught:
         env.step(np.array(action, dtype=object) if isinstance(action[0], str) else action)
-    assert isinstance(caught.value, WorkspaceError | ValueError)
+    assert isinstance(caught.value, ValueError) and isinstance(caught.value, WorkspaceError)
     assert env.unwrapped.episode.presses == []
     _, _, _, _, info = env.step(np.array([1.0, -1.0]))  # the box's corners are valid
     assert info["press_mm"] == (300.0, 0.0)
@@ -213,6 +217,28 @@ def test_policy_agent_matches_run_episode(policy):
     ce = np.concatenate([[math.log(2.0)], result.series("ce_clusters")])
     np.testing.assert_allclose(rollout.rewards, -np.diff(ce), rtol=0, atol=1e-9)
     assert rollout.total_reward == pytest.approx(math.log(2.0) - ce[-1], abs=1e-9)
+
+
+def blas_threads():
+    return max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
+
+
+@pytest.mark.parametrize("limit", [1, None])
+def test_steps_run_with_the_settings_blas_threads(limit):
+    env = make(settings=EpisodeSettings(metric_step_mm=1.0, blas_threads=limit))
+    env.reset(seed=0)
+    rig, seen = env.unwrapped.rig, []
+    press = rig.press
+
+    def spy(x, y):
+        seen.append(blas_threads())
+        return press(x, y)
+
+    rig.press = spy
+    with threadpool_limits(limits=2, user_api="blas"):
+        outer = blas_threads()  # 2, or 1 on a one-core machine
+        env.step(np.zeros(2))
+    assert seen == [outer if limit is None else 1]
 
 
 def test_policy_agent_needs_the_palpate_env():
