@@ -569,9 +569,10 @@ def _add_rig(sub: argparse._SubParsersAction) -> None:
 
 
 def _rig_command_line(args: argparse.Namespace, run_dir: Path) -> str:
-    """The command that continues this run (after homing, with --home)."""
+    """The command that continues this run, or starts it again if it never began."""
     defaults = build_parser().parse_args(["rig"])
-    words = ["palpate rig", f"--resume {run_dir}", f"--port '{args.port}'"]
+    begun = (run_dir / "run.json").is_file()
+    words = ["palpate rig", f"--{'resume' if begun else 'out'} {run_dir}", f"--port '{args.port}'"]
     words.append(f"--camera {args.camera}")
     options = ("config", "plate", "seed", "budget", "policy", "variance_stop", "prior", "rule")
     for option in (*options, "eps", "min_area"):
@@ -596,14 +597,16 @@ def _rig(args: argparse.Namespace) -> int:
     except PositionLost as error:
         raise PositionLost(
             error.reason,
-            f"{steps.done} presses recorded in {run_dir}; re-home and continue with: "
-            f"{_rig_command_line(args, run_dir)} --home",
+            f"{_recorded(run_dir, steps)} presses recorded in {run_dir}; re-home and continue "
+            f"with: {_rig_command_line(args, run_dir)} --home",
         ) from error
     except KeyboardInterrupt:
-        lost = getattr(steps.rig, "lost", None) is not None
+        # Interrupted while homing (no rig yet), the machine is stopped but not homed.
+        lost = (steps.rig is None and args.home) or getattr(steps.rig, "lost", None) is not None
         state = "its position is lost: re-home and" if lost else "the machine is stopped;"
         print(
-            f"palpate: interrupted; {steps.done} presses are recorded in {run_dir}; {state} "
+            f"palpate: interrupted; {_recorded(run_dir, steps)} presses are recorded in "
+            f"{run_dir}; {state} "
             f"continue with: {_rig_command_line(args, run_dir)}{' --home' if lost else ''}",
             file=sys.stderr,
         )
@@ -613,6 +616,15 @@ def _rig(args: argparse.Namespace) -> int:
     print(f"rig: {len(result.steps)} presses -> {run_dir}")
     print(_summary_table([(args.policy, result, wall_s)]))
     return 0
+
+
+def _recorded(run_dir: Path, steps: _RigSteps) -> int:
+    """Presses recorded in the run directory (also when a resume fails before pressing)."""
+    from explore.journal import RunDirectory
+
+    if not (run_dir / "run.json").is_file():
+        return steps.done
+    return max(steps.done, RunDirectory(run_dir).readable_touches())
 
 
 class _RigSteps:
@@ -642,9 +654,12 @@ def _rig_episode(
         from sim.plate import BeadConfiguration
 
         truth = BeadConfiguration.read(_configuration_path(args.plate))
-    reference = None
-    if args.resume and (run_dir / "rig.npz").is_file():
-        reference = RunDirectory(run_dir).read_arrays("rig").get("reference_frame")
+    reference, presses_done = None, 0
+    if args.resume:
+        # Recorded frames and depth images continue where the interrupted run stopped.
+        presses_done = RunDirectory(run_dir).readable_touches()
+        if (run_dir / "rig.npz").is_file():
+            reference = RunDirectory(run_dir).read_arrays("rig").get("reference_frame")
     wire_log = open(args.wire_log, "a", encoding="ascii") if args.wire_log else None  # noqa: SIM115
     try:
         with open_rig(
@@ -654,6 +669,7 @@ def _rig_episode(
             truth=truth,
             home=args.home,
             reference_frame=reference,
+            presses_done=presses_done,
             wire_log=wire_log,
         ) as rig:
             steps.rig = rig

@@ -313,6 +313,15 @@ class DirectoryFrameSource:
         """``(N, N)`` bool: the pixels that see the gel."""
         return self._mask
 
+    def seek(self, index: int) -> None:
+        """Serve recorded frame ``index`` next (0 is the first: the reference, when present).
+
+        A resumed run continues at frame ``presses_done + 1``, where the interrupted run stopped.
+        """
+        if not 0 <= index <= len(self.files):
+            raise CameraError(f"{self.directory} has {len(self.files)} frames, not {index}")
+        self._next = index
+
     def capture(self, *, after_s: float, timeout_s: float) -> Frame:
         """Return the next recorded frame (recorded frames are always "fresh")."""
         if self._next >= len(self.files):

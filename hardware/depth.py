@@ -75,6 +75,12 @@ class ReplayDepthModel:
         self.files = sorted(p for p in self.directory.glob("*.npy") if p.name != "reference.npy")
         self._next = 0
 
+    def seek(self, press: int) -> None:
+        """Replay the recording of press ``press`` next (a resumed run's next press)."""
+        if not 0 <= press <= len(self.files):
+            raise RigError(f"{self.directory} has {len(self.files)} recorded presses, not {press}")
+        self._next = press
+
     def __call__(self, frame: np.ndarray, reference: np.ndarray) -> np.ndarray:
         """Return the recorded depth for this press (or the reference depth)."""
         if frame is reference or (

@@ -223,13 +223,17 @@ class GrblController:
             self._awaiting_banner = True
         self._reader = threading.Thread(target=self._read_loop, name="grbl-reader", daemon=True)
         self._reader.start()
-        if not self._wait_banner(0, self.banner_timeout_s):
-            self._wake_up()
-        if self._banner and not self._banner.startswith("1.1"):
-            raise GrblProtocolError(f"{self.url}: GRBL {self._banner} found; palpate needs 1.1")
-        build = parse_build_info(self.command("$I").lines)
-        self._rx_budget = build.rx_buffer_size - 1
-        self.info = FirmwareInfo(self._banner, build, self.read_settings())
+        try:
+            if not self._wait_banner(0, self.banner_timeout_s):
+                self._wake_up()
+            if self._banner and not self._banner.startswith("1.1"):
+                raise GrblProtocolError(f"{self.url}: GRBL {self._banner} found; palpate needs 1.1")
+            build = parse_build_info(self.command("$I").lines)
+            self._rx_budget = build.rx_buffer_size - 1
+            self.info = FirmwareInfo(self._banner, build, self.read_settings())
+        except BaseException:
+            self.close()  # a half-made connection keeps neither the port nor the reader thread
+            raise
         return self.info
 
     def _wake_up(self) -> None:

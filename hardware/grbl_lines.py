@@ -22,7 +22,10 @@ __all__ = [
 ]
 
 MM_PER_INCH = 25.4
-_BANNER = re.compile(r"^Grbl (\S+) \['\$' for help\]")
+# Line noise (a NUL, undecodable bytes) may precede the banner as the board resets; a reset
+# that goes unnoticed would let commands meant for the old state reach the new one.
+_BANNER = re.compile(r"^[^\x20-\x7e]*Grbl (\S+) \['\$' for help\]")
+_STARTUP_LINE = re.compile(r"^\$N\d=")  # what `$N` prints: the stored startup lines
 _SETTING = re.compile(r"^\$(\d+)=([-+]?\d*\.?\d+)")
 _ANSWER = re.compile(r"^(error|ALARM):(\d+)$")
 _STATES = frozenset({"Idle", "Run", "Hold", "Jog", "Alarm", "Door", "Check", "Home", "Sleep"})
@@ -36,7 +39,8 @@ def classify(line: str) -> str:
     Returns:
         One of ``"empty"``, ``"ok"``, ``"error"``, ``"alarm"``, ``"status"``, ``"banner"``,
         ``"message"`` (``[MSG:...]``), ``"feedback"`` (other ``[...]`` lines: ``$I``, ``$G``,
-        ``$#``, help), ``"setting"`` (``$N=V``), ``"startup"`` (``>line:ok``) or ``"unknown"``.
+        ``$#``, help; and the ``$Nx=line`` lines of ``$N``), ``"setting"`` (``$N=V``),
+        ``"startup"`` (``>line:ok``) or ``"unknown"``.
     """
     if not line:
         return "empty"
@@ -51,7 +55,7 @@ def classify(line: str) -> str:
         return "banner"
     if line.startswith("[MSG:") and line.endswith("]"):
         return "message"
-    if line.startswith("[") and line.endswith("]"):
+    if (line.startswith("[") and line.endswith("]")) or _STARTUP_LINE.match(line):
         return "feedback"
     if _SETTING.match(line):
         return "setting"

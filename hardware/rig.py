@@ -24,9 +24,17 @@ from hardware.camera import Frame, FrameSource
 from hardware.codes import POSITION_LOSING_ALARMS, alarm_meaning
 from hardware.depth import DepthModel, compute_depth, describe_model
 from hardware.envelope import MachineTravel, MotionGuard
-from hardware.errors import REHOME_ADVICE, GrblStateError, GrblTimeout, PositionLost
+from hardware.errors import (
+    REHOME_ADVICE,
+    BoardReset,
+    GrblStateError,
+    GrblTimeout,
+    PositionLost,
+)
 from hardware.frames import Point
+from hardware.gcode import NON_MODAL, GcodeError, clean_line, parse_words
 from hardware.grbl import GrblController
+from hardware.motion import Profile, axis_limited
 
 __all__ = ["CncRig", "Move", "workspace_position"]
 
@@ -87,6 +95,7 @@ class CncRig(RigBase):
         reference_frame: The undeformed frame to use (a resumed run's); captured now if ``None``.
         home: Run the homing cycle first (required when GRBL is in Alarm after power-up or a
             position-losing alarm).
+        presses_done: Presses a resumed run has already recorded (numbers the next ones).
         owns_controller: Close the controller in `close`.
         clock: Monotonic clock, s.
         sleep: Sleeps for the dwell, s.
@@ -102,6 +111,7 @@ class CncRig(RigBase):
         truth: GroundTruthSource | None = None,
         reference_frame: np.ndarray | None = None,
         home: bool = False,
+        presses_done: int = 0,
         owns_controller: bool = False,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
@@ -116,13 +126,23 @@ class CncRig(RigBase):
         self._closed = False
         self._lost: str | None = None
         self._position: Point | None = None
-        self._presses = 0
+        self._presses = presses_done
         self._homed = home
+        # GRBL's alarm count when the position was last verified, and its count of resets it
+        # did by itself when the rig took the machine over (any later one loses the position).
+        self._alarms_seen = self._resets_seen = 0
         if truth is not None:
             self.ground_truth = truth.ground_truth
         info = controller.info
         if info is None:
             raise RigError("the GRBL controller is not connected")
+        if not info.settings.get(22):
+            raise RigError(
+                "GRBL homing is disabled ($22=0): its machine position counts from wherever the "
+                "machine was at power-up, so [machine] origin_mm means nothing; enable homing "
+                "($22=1) and run with --home"
+            )
+        self._max_rates, self._accels = _axis_limits(info.settings)
         travel = MachineTravel.from_settings(info.settings, info.build.options)
         self._guard = MotionGuard(
             calibration.envelope, calibration.machine, calibration.press.safe_z_mm, travel
@@ -155,17 +175,85 @@ class CncRig(RigBase):
                         )
 
     def _prepare(self, home: bool) -> None:
+        self._alarms_seen = self._grbl.alarm_count
+        self._resets_seen = self._grbl.unexpected_resets
         status = self._grbl.status()
         if status.state == "Alarm" and not home:
             raise PositionLost("GRBL is in Alarm (after power-up or a position-losing alarm)")
         if status.state not in ("Idle", "Alarm"):
             raise GrblStateError(f"GRBL is {status.name}; stop the machine before starting palpate")
-        if home:
-            log.info("homing the machine")
-            self._grbl.home(self.calibration.timeouts.homing_s)
-        self._grbl.command(_PARSER_MODES)
-        self._position = workspace_position(self._grbl, self.calibration)
-        self._rise_to_safe_z()
+        info = self._grbl.info
+        if not home and info is not None and "L" in info.build.options:
+            raise PositionLost(
+                "this GRBL build has no power-up homing lock ('L' in $I): it reports Idle after "
+                "power-up too, with a position that means nothing until it is homed"
+            )
+        self._check_startup_lines()
+        homing = home
+        try:
+            if home:
+                log.info("homing the machine")
+                self._grbl.home(self.calibration.timeouts.homing_s)
+                homing = False
+            self._grbl.command(_PARSER_MODES)
+            self._position = workspace_position(self._grbl, self.calibration)
+            self._rise_to_safe_z()
+        except BaseException:
+            # Ctrl-C, a timeout or an error while homing or rising: nothing may keep moving.
+            with _deferred_interrupts():
+                self._halt(homing=homing)
+            raise
+        self._check_board()
+        self._verified()
+
+    def _check_startup_lines(self) -> None:
+        """Refuse startup lines that move: GRBL runs them after every homing and every reset.
+
+        Lines that only set modes are harmless: the rig sets its own after each of those.
+        """
+        for line in self._grbl.command("$N").lines:
+            number, _, stored = line.partition("=")
+            if _moves(stored):
+                raise RigError(
+                    f"GRBL startup line {line} moves the machine after every homing and reset, "
+                    f"outside palpate's control; clear it with {number}="
+                )
+
+    def _halt(self, *, homing: bool) -> None:
+        """Stop whatever the machine is doing (GRBL ignores a feed hold while homing)."""
+        g, timeout = self._grbl, self.calibration.timeouts.command_s
+        self._position = None
+        try:
+            if g.link_lost:
+                return
+            if not homing and g.critical_alarm is None:
+                with contextlib.suppress(GrblTimeout):
+                    g.hold_and_wait(timeout)
+            g.soft_reset(timeout)
+        except PalpateError as error:
+            log.error("could not stop the machine: %s", error)
+
+    def _verified(self) -> None:
+        """Note that the position is trusted now: an alarm after this loses it."""
+        self._alarms_seen = self._grbl.alarm_count
+
+    def _check_board(self) -> None:
+        """Lose the position if GRBL raised an alarm or reset since the position was verified.
+
+        Outside the rig's own stops nothing explains either: a hard limit tripped, or the board
+        was reset or power-cycled (new parser modes, startup lines run, maybe MPos from zero).
+        """
+        g = self._grbl
+        if g.unexpected_resets > self._resets_seen:
+            reason = "GRBL reset by itself"
+        elif g.alarm_count > self._alarms_seen:
+            code = g.last_alarm
+            meaning = "" if code is None else f" ({alarm_meaning(code)})"
+            reason = f"GRBL raised ALARM:{code}{meaning} unexpectedly"
+        else:
+            return
+        self._lost, self._position = reason, None
+        raise PositionLost(reason)
 
     def _reference(self, given: np.ndarray | None) -> np.ndarray:
         if given is not None:
@@ -188,6 +276,7 @@ class CncRig(RigBase):
         """
         self._check_usable()
         self.workspace.check(x, y)
+        self._check_board()
         approach, descent, retract = self._plan(float(x), float(y))
         alarms, resets = self._grbl.alarm_count, self._grbl.unexpected_resets
         timings: dict[str, float] = {}
@@ -199,6 +288,8 @@ class CncRig(RigBase):
         except BaseException as error:
             self._recover(error, alarms, resets)
             raise
+        self._check_board()  # an alarm or reset that failed no command still loses the position
+        self._verified()
         depth_start = self._clock()
         depth = compute_depth(
             self.depth_model, frame.image, self._reference_frame, self.camera.mask.shape
@@ -244,12 +335,31 @@ class CncRig(RigBase):
         for move in moves:
             if move.start == move.target:
                 continue
+            self._check_no_reset()
             self._position = None  # in motion: unknown until the sync says otherwise
             self._grbl.move_to(*move.machine, feed_mm_s=move.feed_mm_s)
-        expected = sum(m.duration_s for m in moves)
+        expected = sum(self._duration(m) for m in moves)
         self._grbl.sync(1.5 * expected + self.calibration.timeouts.motion_margin_s)
         self._position = moves[-1].target
         timings[name] = self._clock() - start
+
+    def _check_no_reset(self) -> None:
+        """Raise `BoardReset` if GRBL reset by itself since the position was verified.
+
+        A reset with nothing moving shows only as a banner (no alarm, no error): GRBL then has
+        fresh parser modes and has run its startup lines, so no move meant for before may follow.
+        """
+        if self._grbl.unexpected_resets > self._resets_seen:
+            raise BoardReset("GRBL reset by itself; no further move is sent")
+
+    def _duration(self, move: Move) -> float:
+        """Time ``move`` takes on this machine, s: GRBL caps its feed at $110-$112 and ramps."""
+        length = math.dist(move.start, move.target)
+        if length == 0:
+            return 0.0
+        direction = (np.asarray(move.target) - np.asarray(move.start)) / length
+        rate = min(move.feed_mm_s, axis_limited(direction, self._max_rates))
+        return Profile(length, 0.0, rate, axis_limited(direction, self._accels)).duration
 
     def _capture(self, at_depth: float, timings: dict[str, float]) -> Frame:
         dwell = self.calibration.press.dwell_s
@@ -350,6 +460,7 @@ class CncRig(RigBase):
             g.command(_PARSER_MODES)
             self._position = workspace_position(g, self.calibration)
             self._rise_to_safe_z()
+            self._verified()
             return None
         except PalpateError as cleanup_error:
             return f"the machine could not be stopped safely ({cleanup_error})"
@@ -439,6 +550,29 @@ class CncRig(RigBase):
             self.camera.close()
             if self._owns_controller:
                 self._grbl.close()
+
+
+def _moves(line: str) -> bool:
+    """Whether GRBL would move the machine running ``line`` (a line it rejects does nothing)."""
+    try:
+        words = parse_words(clean_line(line)[0])
+    except GcodeError:
+        return False
+    moving_axes = bool(words.axis_words) and words.axis_command == "motion"
+    return moving_axes or words.commands.get(NON_MODAL) in (28, 30)  # G28/G30: stored points
+
+
+def _axis_limits(settings: Mapping[int, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis maximum rates (mm/s, from $110-$112) and accelerations (mm/s^2, $120-$122).
+
+    A setting that is missing or not positive imposes no limit.
+    """
+
+    def limits(first: int, scale: float) -> np.ndarray:
+        values = [float(settings.get(first + axis, 0.0)) / scale for axis in range(3)]
+        return np.array([v if v > 0 else math.inf for v in values])
+
+    return limits(110, 60.0), limits(120, 1.0)
 
 
 @contextlib.contextmanager

@@ -86,6 +86,7 @@ def test_a_whole_episode_and_an_interrupted_one_resumed(tmp_path, capsys, config
 
 def test_interrupt_says_how_to_continue(tmp_path, capsys, config, monkeypatch):
     def interrupted(*args, **kwargs):
+        RunDirectory.create(kwargs["run_dir"], {})  # the run has begun when Ctrl-C comes
         raise KeyboardInterrupt
 
     monkeypatch.setattr(explore.cli, "run_episode", interrupted)
@@ -105,3 +106,56 @@ def test_missing_options_and_missing_depth_model(tmp_path, capsys, config):
     code = main([*args, "--config", str(config), "--out", str(tmp_path / "run")])
     assert code == 2
     assert "rig.toml: no depth model: set [depth] model" in capsys.readouterr().err
+
+
+def _recorded_sensor(tmp_path: Path, config: Path) -> tuple[Path, Path]:
+    """Recorded frames and depth images, one per press, each different; a config replaying them."""
+    frames, depths = tmp_path / "frames", tmp_path / "depths"
+    frames.mkdir()
+    depths.mkdir()
+    np.save(frames / "reference.npy", np.zeros((640, 640), np.uint8))
+    np.save(depths / "reference.npy", np.zeros((640, 640), np.float32))
+    v, u = np.mgrid[0:640, 0:640]
+    for k in range(TOTAL):
+        np.save(frames / f"press_{k}.npy", np.full((640, 640), k + 1, np.uint8))
+        bump = (u - 100 - 100 * k) ** 2 + (v - 320) ** 2 < 40**2  # a bead, a new place each time
+        np.save(depths / f"press_{k}.npy", np.where(bump, 3.0, 0.0).astype(np.float32))
+    replay = tmp_path / "replay.toml"
+    replay.write_text(config.read_text() + f'\n[depth]\nreplay_dir = "{depths}"\n')
+    return frames, replay
+
+
+def test_resume_with_recorded_frames_continues_at_the_next_recording(tmp_path, capsys, config):
+    frames, replay = _recorded_sensor(tmp_path, config)
+
+    def rig(port: str, *extra: str) -> int:
+        args = ["rig", "--port", port, "--camera", f"dir:{frames}", "--config", str(replay)]
+        return main([*args, "--budget", BUDGET, *extra])
+
+    whole, broken = tmp_path / "whole", tmp_path / "broken"
+    assert rig("fake://?speed=0&homed=1", "--out", str(whole)) == 0
+    assert rig("fake://?speed=0&homed=1&disconnect_at=22", "--out", str(broken)) == 2
+    assert rig("fake://?speed=0", "--resume", str(broken), "--home") == 0
+    capsys.readouterr()
+    for index in range(TOTAL):
+        name = f"touches/{index:05d}.npz"
+        with np.load(whole / name) as a, np.load(broken / name) as b:
+            assert np.array_equal(a["depth"], b["depth"]), index
+            meta_a, meta_b = json.loads(str(a["meta"])), json.loads(str(b["meta"]))
+            assert meta_a["frame_source"] == meta_b["frame_source"] == f"press_{index}.npy"
+            assert meta_a["press_index"] == meta_b["press_index"] == index
+
+
+def test_advice_after_a_failed_start_or_resume_is_a_command_that_works(tmp_path, capsys, config):
+    run = tmp_path / "run"
+    assert _rig("fake://?speed=0", run, config) == 2  # power-up lock, no --home: nothing ran
+    error = capsys.readouterr().err
+    assert "0 presses recorded" in error and "--resume" not in error
+    assert f"--out {run}" in error and error.strip().endswith("--home")
+
+    broken = tmp_path / "broken"
+    assert _rig("fake://?speed=0&homed=1&disconnect_at=22", broken, config) == 2
+    capsys.readouterr()
+    assert _rig("fake://?speed=0", None, config, "--resume", str(broken)) == 2  # not homed
+    error = capsys.readouterr().err
+    assert "3 presses recorded" in error and f"--resume {broken}" in error

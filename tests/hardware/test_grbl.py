@@ -375,3 +375,17 @@ def test_device_path_and_spy_url(scheme, tmp_path):
             assert "G21" in (tmp_path / "spy.txt").read_text()
     finally:
         bridge.close()
+
+
+def test_a_failed_connect_closes_the_port_and_stops_the_reader():
+    controller = GrblController("fake://?speed=0&homed=1&version=1.0c", banner_timeout_s=1.0)
+    with pytest.raises(GrblProtocolError, match=r"needs 1\.1"), controller:
+        pass
+    assert controller._port is None
+    assert controller._reader is not None and not controller._reader.is_alive()
+
+
+def test_startup_lines_are_part_of_the_reply(grbl):
+    grbl.command("$N0=G21")
+    assert grbl.command("$N").lines == ("$N0=G21", "$N1=")
+    assert grbl.ignored_lines == 0

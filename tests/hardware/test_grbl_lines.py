@@ -4,6 +4,7 @@ from hypothesis import strategies as st
 
 from hardware.errors import GrblProtocolError
 from hardware.grbl_lines import (
+    banner_version,
     classify,
     parse_build_info,
     parse_setting,
@@ -20,6 +21,8 @@ from hardware.grbl_lines import (
         ("ALARM:3", "alarm"),
         ("<Idle|MPos:0.000,0.000,0.000|FS:0,0>", "status"),
         ("Grbl 1.1h ['$' for help]", "banner"),
+        ("\x00\ufffdGrbl 1.1h ['$' for help]", "banner"),  # line noise as the board resets
+        ("$N0=G20", "feedback"),
         ("[MSG:Reset to continue]", "message"),
         ("[VER:1.1h.20190825:]", "feedback"),
         ("[GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]", "feedback"),
@@ -106,3 +109,10 @@ def test_build_info_and_settings_lines():
     with pytest.raises(GrblProtocolError):
         parse_build_info(["[OPT:V,15,128]"])
     assert parse_setting("$110=3000.000 (x max rate, mm/min)") == (110, 3000.0)
+
+
+def test_banner_version_despite_line_noise_before_it():
+    assert banner_version("Grbl 1.1h ['$' for help]") == "1.1h"
+    assert banner_version("\x00\ufffdGrbl 1.1f ['$' for help]") == "1.1f"
+    with pytest.raises(GrblProtocolError):
+        banner_version("[MSG:Grbl 1.1h ['$' for help]] ok")

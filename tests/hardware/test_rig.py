@@ -7,17 +7,20 @@ import json
 import os
 import signal
 import threading
+import time
 from typing import Any
 
 import numpy as np
 import pytest
 
-from explore.errors import ConfigurationError, WorkspaceError
+from explore.errors import ConfigurationError, RigError, WorkspaceError
 from explore.rig import Rig, Touch
 from hardware import CncRig
 from hardware.camera import Frame
 from hardware.errors import GrblAlarm, GrblTimeout, PositionLost
-from hardware.fakegrbl import Faults
+from hardware.fakegrbl import RIG_DEFAULT_SETTINGS, Faults
+from hardware.motion import Move as MotionMove
+from hardware.motion import Profile, axis_limited
 from hardware.rig import _deferred_interrupts, workspace_position
 from hardware.synthetic import SyntheticFrameSource, SyntheticSensor, depth_from_frames
 from tests.hardware.conftest import Beads, board, connect
@@ -302,3 +305,177 @@ def test_ctrl_c_is_held_back_while_the_machine_is_being_stopped():
     with _deferred_interrupts():
         os.kill(os.getpid(), signal.SIGINT)  # noted in the log, not raised
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def _wait(predicate, timeout: float = 2.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+def test_a_hard_limit_alarm_between_presses_loses_the_position(calibration):
+    rig = make_rig(calibration)
+    try:
+        rig.press(100.0, 40.0)
+        inject(rig, 1, alarm_at=0, alarm_code=1)
+        board(rig._grbl).write(b"\n")  # a limit switch trips while the rig waits between presses
+        assert _wait(lambda: rig._grbl.alarm_count == 1)
+        sent = len(board(rig._grbl).lines)
+        with pytest.raises(PositionLost, match="ALARM:1"):
+            rig.press(120.0, 40.0)
+        assert len(board(rig._grbl).lines) == sent  # nothing was sent, nothing unlocked
+        assert rig.position is None and rig.lost is not None
+        assert board(rig._grbl).state == "Alarm"
+    finally:
+        rig.close()
+
+
+def test_a_reset_between_presses_is_not_pressed_through(calibration):
+    rig = make_rig(calibration, "fake://?speed=0&homed=1&set=20:0")  # no soft limits to help
+    try:
+        rig.press(100.0, 40.0)
+        fake = board(rig._grbl)
+        rig._grbl.command("$N0=G20")  # a startup line: inches after every reset
+        fake.write(b"\x18")  # the reset button, behind the rig's back
+        assert _wait(lambda: rig._grbl.unexpected_resets == 1)
+        targets = len(fake.targets)
+        with pytest.raises(PositionLost, match="reset"):
+            rig.press(120.0, 40.0)
+        assert len(fake.targets) == targets  # nothing moved (it would have moved in inches)
+        for machine in fake.targets:
+            assert calibration.envelope.contains(calibration.machine.to_workspace(tuple(machine)))
+    finally:
+        rig.close()
+
+
+def test_homing_that_runs_out_of_time_is_stopped(calibration):
+    short = dataclasses.replace(
+        calibration, timeouts=dataclasses.replace(calibration.timeouts, homing_s=0.1)
+    )
+    grbl = connect("fake://?speed=0.02")  # homing from power-up takes about a second
+    try:
+        with pytest.raises(GrblTimeout):
+            CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, short, home=True)
+        assert board(grbl).state == "Alarm"  # reset: homing stopped (ALARM:6), nothing moves
+        assert grbl.last_alarm == 6
+    finally:
+        grbl.close()
+
+
+def test_ctrl_c_during_homing_stops_the_machine(calibration):
+    grbl = connect("fake://?speed=0.05")  # homing from power-up takes about 3 s
+
+    def interrupt_once_homing() -> None:
+        if board(grbl).wait_until(lambda fake: fake.state == "Home", 2.0):
+            # To the main thread itself, so that its wait for the homing to end is interrupted.
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+
+    user = threading.Thread(target=interrupt_once_homing)
+    try:
+        user.start()
+        with pytest.raises(KeyboardInterrupt):
+            CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, calibration, home=True)
+        assert board(grbl).state == "Alarm" and grbl.last_alarm == 6  # homing was stopped
+    finally:
+        user.join()
+        grbl.close()
+
+
+def test_a_machine_without_homing_is_refused(calibration):
+    # $22=0: no power-up lock, and MPos counts from wherever the machine was at power-up.
+    with pytest.raises(RigError, match=r"\$22=0"):
+        make_rig(calibration, "fake://?speed=0&set=22:0&set=20:0")
+
+
+def test_motion_waits_allow_for_the_machine_rate_limits(calibration):
+    """GRBL caps every feed at $110-$112; a slow Z makes moves take longer than the feeds say."""
+    rig = make_rig(calibration, "fake://?speed=0&homed=1&set=112:120")  # Z: 2 mm/s at most
+    waits: list[float] = []
+    sync = rig._grbl.sync
+    rig._grbl.sync = lambda timeout_s=None: waits.append(timeout_s) or sync(timeout_s)
+    try:
+        rig.press(100.0, 40.0)
+    finally:
+        rig.close()
+    settings = RIG_DEFAULT_SETTINGS | {112: 120.0}
+    rates = np.array([settings[110 + a] for a in range(3)]) / 60.0
+    accels = np.array([settings[120 + a] for a in range(3)])
+
+    def duration(start, target, feed_mm_s) -> float:
+        move = MotionMove(start, target, 0.0, 0.0)
+        rate = min(feed_mm_s, axis_limited(move.direction, rates))
+        return Profile(move.length, 0.0, rate, axis_limited(move.direction, accels)).duration
+
+    home, over, safe, deep = (-1, -1, -1), (-250, -160, -1), (-250, -160, -50), (-250, -160, -74.3)
+    approach = duration(home, over, 40) + duration(over, safe, 40) + duration(safe, deep, 2)
+    assert waits[0] >= approach  # about 44 s on this machine, not the 21 s the feeds suggest
+    assert waits[1] >= duration(deep, safe, 8)
+
+
+def test_a_reset_at_depth_is_not_retracted_through(calibration):
+    """A reset while the sensor dwells at depth (nothing moving: no ALARM:3, only the banner)."""
+    dwelling = dataclasses.replace(
+        calibration, press=dataclasses.replace(calibration.press, dwell_s=0.01)
+    )
+    rig = make_rig(dwelling, "fake://?speed=0&homed=1&set=20:0")
+    fake = board(rig._grbl)
+
+    def reset_button(_seconds: float) -> None:
+        fake.write(b"\x18")
+        assert _wait(lambda: rig._grbl.unexpected_resets == 1)
+
+    try:
+        rig._grbl.command("$N0=G20")  # after a reset GRBL reads inches
+        rig._sleep = reset_button
+        targets = len(fake.targets)
+        with pytest.raises(PositionLost, match="reset"):
+            rig.press(100.0, 40.0)
+        assert len(fake.targets) == targets + 3  # travel, lower, press: no retract in inches
+        for machine in fake.targets:
+            assert calibration.envelope.contains(calibration.machine.to_workspace(tuple(machine)))
+    finally:
+        rig.close()
+
+
+@pytest.mark.parametrize("stored", ["G53 G0 X-10", "X-5 Y-5", "G28"])
+def test_startup_lines_that_move_are_refused(calibration, stored):
+    """GRBL runs its startup lines after every homing and every reset, the rig's own included."""
+    grbl = connect()
+    try:
+        grbl.command(f"$N1={stored}")
+        targets = len(board(grbl).targets)
+        with pytest.raises(RigError, match=r"startup line \$N1="):
+            CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, calibration, home=True)
+        assert len(board(grbl).targets) == targets  # refused before homing ran it
+    finally:
+        grbl.close()
+
+
+def test_startup_lines_that_only_set_modes_are_fine(calibration):
+    grbl = connect()
+    try:
+        grbl.command("$N0=G20 G91 G0")
+        grbl.command("$N1=G92 X0")
+        rig = CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, calibration, home=True)
+        rig.close()
+    finally:
+        grbl.close()
+
+
+def test_a_build_without_the_power_up_homing_lock_must_home(calibration):
+    """'L' in $I: GRBL powers up Idle with MPos 0 wherever the machine is; Idle proves nothing."""
+    grbl = connect()
+    try:
+        build = dataclasses.replace(grbl.info.build, options="VL")
+        grbl.info = dataclasses.replace(grbl.info, build=build)
+        sent = len(board(grbl).lines)
+        with pytest.raises(PositionLost, match="homing lock"):
+            CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, calibration)
+        assert len(board(grbl).lines) == sent  # not a line sent, let alone a move
+        rig = CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, calibration, home=True)
+        rig.close()
+    finally:
+        grbl.close()
