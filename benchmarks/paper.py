@@ -1,8 +1,9 @@
 """Reproduce the paper's comparison: proposed policy against random over the ten configurations.
 
 Runs the sweep (10 configurations x 2 policies x SEEDS seeds, budget 8 + 16 + 128, metrics at
-every press on the 0.5 mm grid), checks the paper's claims, times a worker-scaling subset, and
-writes BENCHMARKS.md with the table, the figures, the machine and the wall time.
+every press on the 0.5 mm grid) and the exploration-only sweep of the paper's Fig. 5 (8 + 64),
+checks the paper's claims, times a worker-scaling subset, and writes BENCHMARKS.md with the
+tables, the figures, the machine and the wall times.
 
     python benchmarks/paper.py [--seeds 3] [--workers 2] [--out runs/paper]
 """
@@ -22,22 +23,32 @@ import numpy as np
 from explore.cli import sim_rig
 from explore.episode import Budget, EpisodeSettings
 from explore.experiment import PolicySpec, SweepPlan, SweepResult, run_sweep
-from explore.figures import write_figures
+from explore.figures import (
+    figure_cross_entropy,
+    figure_maps,
+    figure_mse,
+    figure_topography,
+    figure_uncertainty,
+)
 from explore.report import summary_table, time_table
-from explore.results import load_result
+from explore.results import EpisodeResult, load_result
 from sim.plate import bundled_configurations
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "benchmarks" / "figures"
 
 
-def plan(seeds: int, configurations: int = 10) -> SweepPlan:
+MAPPING = Budget()  # the paper's 8 + 16 + 128
+EXPLORATION = Budget(8, 64, 0)  # the paper's Fig. 5: exploration up to +64 samples
+
+
+def plan(seeds: int, budget: Budget, configurations: int = 10) -> SweepPlan:
     plates = {p.stem: p.read_text() for p in bundled_configurations()[:configurations]}
     return SweepPlan(
         plates,
         [PolicySpec("proposed"), PolicySpec("random")],
         range(seeds),
-        Budget(),
+        budget,
         EpisodeSettings(save_images=False),
     )
 
@@ -52,12 +63,12 @@ def knee(curve: np.ndarray) -> int:
     return int(np.argmax(chord - y))
 
 
-def claims(result: SweepResult) -> list[str]:
-    """Check the paper's three claims on the sweep; one line of evidence each."""
-    prior = result.summaries[0].phases.count("prior")
-    explored = prior + result.summaries[0].phases.count("exploration")
-    ce = result.curves("ce_clusters")
-    mse = result.curves("mse_height")
+def claims(exploration: SweepResult, mapping: SweepResult) -> list[str]:
+    """Check the paper's claims: CE and knee on exploration runs, MSE on mapping runs."""
+    prior = exploration.summaries[0].phases.count("prior")
+    explored = prior + mapping.summaries[0].phases.count("exploration")
+    ce = exploration.curves("ce_clusters")
+    mse = mapping.curves("mse_height")
     window = slice(prior, prior + 16)  # samples +1 .. +16 after the prior
     mean_p, mean_r = (np.nanmean(ce[p][:, window], axis=0) for p in ("proposed", "random"))
     std_p, std_r = (np.nanstd(ce[p][:, window], axis=0, ddof=1) for p in ("proposed", "random"))
@@ -93,9 +104,18 @@ def scaling(out: Path, configurations: int) -> list[tuple[int, float]]:
         directory = out / f"scaling-{workers}"
         shutil.rmtree(directory, ignore_errors=True)
         started = time.perf_counter()
-        run_sweep(plan(1, configurations), directory, sim_rig, workers=workers)
+        run_sweep(plan(1, MAPPING, configurations), directory, sim_rig, workers=workers)
         rows.append((workers, time.perf_counter() - started))
     return rows
+
+
+def _examples(result: SweepResult) -> dict[str, EpisodeResult]:
+    first = result.summaries[0]
+    return {
+        s.policy: load_result(result.directory / "episodes" / s.key)
+        for s in result.summaries
+        if s.configuration == first.configuration and s.seed == first.seed
+    }
 
 
 def machine() -> str:
@@ -136,18 +156,30 @@ def main() -> None:
     args = parser.parse_args()
 
     started = time.perf_counter()
-    result = run_sweep(plan(args.seeds), args.out / "sweep", sim_rig, workers=args.workers)
+    run_sweep(plan(1, MAPPING), args.out / "mapping", sim_rig, workers=args.workers)
+    wall_one = time.perf_counter() - started
+    result = run_sweep(
+        plan(args.seeds, MAPPING), args.out / "mapping", sim_rig, workers=args.workers
+    )
     wall = time.perf_counter() - started
+    started = time.perf_counter()
+    explored = run_sweep(
+        plan(args.seeds, EXPLORATION), args.out / "exploration", sim_rig, workers=args.workers
+    )
+    wall_explore = time.perf_counter() - started
     table, times = summary_table(result), time_table(result)
-    print(table, times, sep="\n\n")
-    first = result.summaries[0]
-    examples = {
-        s.policy: load_result(result.directory / "episodes" / s.key)
-        for s in result.summaries
-        if s.configuration == first.configuration and s.seed == first.seed
-    }
-    figures = write_figures(result, examples, FIGURES)
-    evidence = claims(result)
+    explore_table = summary_table(explored)
+    print(table, times, explore_table, sep="\n\n")
+    figures = [
+        figure_cross_entropy(explored, FIGURES / "fig5a_cross_entropy.png"),
+        figure_uncertainty(explored, FIGURES / "fig5b_uncertainty.png"),
+        figure_mse(result, FIGURES / "fig7_mse.png"),
+    ]
+    for policy, example in _examples(explored).items():
+        figures.append(figure_maps(example, FIGURES / f"fig6_maps_{policy}.png"))
+    for policy, example in _examples(result).items():
+        figures.append(figure_topography(example, FIGURES / f"fig8_topography_{policy}.png"))
+    evidence = claims(explored, result)
     print("\n".join(evidence))
     rows = scaling(args.out, args.scaling_configs)
     per_episode = np.mean([s.wall_s for s in result.summaries])
@@ -160,11 +192,20 @@ def main() -> None:
         "",
         f"{len(result.summaries)} episodes: 10 bundled configurations x 2 policies x "
         f"{args.seeds} seeds, budget 8 + 16 + 128, metrics after every press on the 0.5 mm "
-        f"grid. Wall time {wall:.0f} s with {args.workers} worker processes "
-        f"({per_episode:.1f} s per episode on one core).",
+        f"grid. The comparison with one seed (20 episodes) took {wall_one:.0f} s of wall time "
+        f"with {args.workers} worker processes, all {len(result.summaries)} took {wall:.0f} s "
+        f"({per_episode:.1f} s per episode on one core). After +16 samples the presses are "
+        "mapping presses, so CE at +32 and +64 measures the map the mapping phase leaves.",
         "",
         "```",
         table,
+        "```",
+        "",
+        f"The paper's Fig. 5 explores for 64 samples after the prior: the same sweep with budget "
+        f"8 + 64 + 0 ({len(explored.summaries)} episodes, {wall_explore:.0f} s):",
+        "",
+        "```",
+        explore_table,
         "```",
         "",
         "Time by stage, summed over the episodes:",

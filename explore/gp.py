@@ -118,7 +118,7 @@ class LaplaceGPC:
         self._y = np.zeros(0)
         self._sq = np.zeros((0, 0))
         self._posterior: Posterior | None = None
-        self._last_mode: np.ndarray | None = None
+        self._last_a: np.ndarray | None = None
 
     # ------------------------------------------------------------------ state
 
@@ -169,21 +169,26 @@ class LaplaceGPC:
         self._X, self._y = X, y
         self._sq = _sqdist(X, X)  # every kernel matrix of this fit is a function of it
         if y.size == 0:
-            self._posterior, self._last_mode = None, None
+            self._posterior, self._last_a = None, None
             return self
-        self._last_mode = warm
+        self._last_a = warm
         if self.optimize:
             self._theta = self._fit_theta()
         self._posterior = self._laplace(self._theta)
         return self
 
     def _warm_start(self, X: np.ndarray) -> np.ndarray:
-        """Return the Newton start for ``X``: the old mode where ``X`` extends the old points."""
+        """Return the Newton start for ``X`` as weights ``a`` (``f = K a``).
+
+        Where ``X`` extends the old points, the old mode's weights, and 0 for the new points:
+        at an unchanged theta that is the old mode at the old points and the predictive mean at
+        the new ones, and ``f`` and ``a`` agree, so even the first step can be line-searched.
+        """
         start = np.zeros(X.shape[0])
         old = self._X.shape[0]
-        mode = self._posterior.f_hat if self._posterior is not None else None
-        if mode is not None and 0 < old <= X.shape[0] and np.array_equal(X[:old], self._X):
-            start[:old] = mode
+        weights = self._posterior.a if self._posterior is not None else None
+        if weights is not None and 0 < old <= X.shape[0] and np.array_equal(X[:old], self._X):
+            start[:old] = weights
         return start
 
     def _fit_theta(self) -> tuple[float, float]:
@@ -245,11 +250,18 @@ class LaplaceGPC:
         return amplitude**2 * np.exp(self._sq * (-0.5 / length**2))
 
     def _laplace(self, theta: tuple[float, float], remember: bool = True) -> Posterior:
-        """Find the posterior mode at ``theta`` by Newton's method (R&W Algorithm 3.1)."""
+        """Find the posterior mode at ``theta`` by Newton's method (R&W Algorithm 3.1).
+
+        A step that would lower the Laplace objective is halved until it does not (R&W 3.4.1
+        suggest this safeguard): a full Newton step can overshoot when the kernel is large and
+        nearly singular, and the iterates then run off to |f| in the thousands where W underflows.
+        """
         K = self._train_kernel(theta)
         K[np.diag_indices_from(K)] += self.nu
         y = self._y
-        f = self._last_mode if self._last_mode is not None else np.zeros(y.size)
+        a = self._last_a if self._last_a is not None else np.zeros(y.size)
+        f = K @ a
+        objective = _psi(a, f, y)
         converged, iterations = False, 0
         for iterations in range(1, self.max_newton + 1):  # noqa: B007 - used after the loop
             pi = expit(f)
@@ -257,11 +269,12 @@ class LaplaceGPC:
             sqrt_w = np.sqrt(w)
             chol = _chol_b(K, sqrt_w)
             b = w * f + (y - pi)
-            a = b - sqrt_w * linalg.cho_solve((chol, True), sqrt_w * (K @ b), check_finite=False)
-            f_new = K @ a
+            a_step = b - sqrt_w * linalg.cho_solve((chol, True), sqrt_w * (K @ b))
+            f_step = K @ a_step
+            a_new, f_new, new_objective, full = _backtrack(a, f, objective, a_step, f_step, y)
             step = float(np.max(np.abs(f_new - f)))
-            f = f_new
-            if step < self.newton_tol:
+            a, f, objective = a_new, f_new, new_objective
+            if full and step < self.newton_tol:
                 converged = True
                 break
         if not converged:
@@ -271,13 +284,9 @@ class LaplaceGPC:
             sqrt_w = np.sqrt(pi * (1.0 - pi))
             chol = _chol_b(K, sqrt_w)
         # On convergence W and B are those of the iterate before f_hat, |df| < newton_tol away.
-        lml = (
-            -0.5 * float(a @ f)
-            + float(np.sum(log_expit(np.where(y > 0, f, -f))))
-            - float(np.sum(np.log(np.diag(chol))))
-        )
+        lml = objective - float(np.sum(np.log(np.diag(chol))))
         if remember:
-            self._last_mode = f
+            self._last_a = a
         return Posterior(theta, f, a, sqrt_w, chol, y - expit(f), lml, iterations, converged)
 
     def _lml_and_gradient(self, theta: tuple[float, float]) -> tuple[float, np.ndarray]:
@@ -382,6 +391,37 @@ def _sqdist(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     dx = A[:, 0:1] - B[None, :, 0]
     dy = A[:, 1:2] - B[None, :, 1]
     return dx * dx + dy * dy
+
+
+def _psi(a: np.ndarray, f: np.ndarray, y: np.ndarray) -> float:
+    """The Laplace objective -1/2 f^T K^-1 f + log p(y | f), with ``f = K a``."""
+    return -0.5 * float(a @ f) + float(np.sum(log_expit(np.where(y > 0, f, -f))))
+
+
+_MAX_HALVINGS = 30
+
+
+def _backtrack(
+    a: np.ndarray,
+    f: np.ndarray,
+    objective: float,
+    a_step: np.ndarray,
+    f_step: np.ndarray,
+    y: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, float, bool]:
+    """Move from (a, f) towards the Newton point, halving until the objective does not drop.
+
+    Returns the new (a, f), its objective, and whether the full Newton step was taken.
+    """
+    new_objective = _psi(a_step, f_step, y)
+    # Near the optimum rounding can make a true ascent step look like a tiny drop: tolerate it.
+    floor = objective - 1e-10 * (1.0 + abs(objective))
+    t = 1.0
+    while not new_objective >= floor and t > 2.0**-_MAX_HALVINGS:
+        t *= 0.5
+        a_step, f_step = 0.5 * (a + a_step), 0.5 * (f + f_step)
+        new_objective = _psi(a_step, f_step, y)
+    return a_step, f_step, new_objective, t == 1.0
 
 
 def _cho_inverse(chol: np.ndarray) -> np.ndarray:

@@ -219,3 +219,63 @@ def test_bad_prediction_points_and_settings():
 def test_gp_params_build():
     gp = GPParams(theta=(10.0, 2.0), optimize=False).build()
     assert gp.theta == (10.0, 2.0) and not gp.optimize
+
+
+# An episode's training set at which an undamped warm-started Newton ran off to |f| ~ 2700
+# (theta at its bounds, a large and nearly singular kernel): the step must be line-searched.
+HARD_X = np.array(
+    [
+        [238.602, 48.916],
+        [230.486, 49.229],
+        [83.524, 17.807],
+        [158.524, 78.074],
+        [8.524, 57.985],
+        [273.782, 25.389],
+        [272.976, 32.653],
+        [121.024, 88.118],
+        [196.024, 37.896],
+        [46.024, 7.763],
+        [300.0, 82.5],
+        [132.5, 0.0],
+        [90.0, 72.5],
+        [77.5, 42.5],
+        [102.951, 23.849],
+    ]
+)
+HARD_Y = np.array([1, 1, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 0, 0, 1])
+
+
+def test_warm_started_newton_does_not_run_away_on_a_large_kernel():
+    theta = (81.58, 20.0)
+    warm = LaplaceGPC(theta=theta, optimize=False).fit(HARD_X[:14], HARD_Y[:14])
+    warm.fit(HARD_X, HARD_Y)
+    cold = LaplaceGPC(theta=theta, optimize=False).fit(HARD_X, HARD_Y)
+    assert warm.posterior.converged and cold.posterior.converged
+    np.testing.assert_allclose(warm.posterior.f_hat, cold.posterior.f_hat, atol=1e-7)
+    fitted = LaplaceGPC().fit(HARD_X[:14], HARD_Y[:14]).fit(HARD_X, HARD_Y)
+    assert fitted.posterior.converged and np.abs(fitted.posterior.f_hat).max() < 50
+
+
+def test_the_mode_maximizes_the_laplace_objective_like_scipy():
+    from scipy.optimize import minimize
+    from scipy.special import log_expit
+
+    theta = (81.58, 20.0)
+    gp = LaplaceGPC(theta=theta, optimize=False).fit(HARD_X, HARD_Y)
+    K = gp.kernel(HARD_X, HARD_X, theta) + 1e-5 * np.eye(len(HARD_Y))
+    signs = np.where(HARD_Y > 0, 1.0, -1.0)
+
+    def negative_psi(a):  # in f = K a, so no K^-1 is needed
+        f = K @ a
+        return 0.5 * a @ f - np.sum(log_expit(signs * f)), K @ (a - (HARD_Y - expit(f)))
+
+    reference = minimize(
+        negative_psi,
+        np.zeros(len(HARD_Y)),
+        jac=True,
+        method="BFGS",
+        options={"gtol": 1e-10, "maxiter": 10000},
+    )
+    ours = gp.posterior
+    assert -negative_psi(ours.a)[0] >= -reference.fun - 1e-6
+    np.testing.assert_allclose(ours.f_hat, K @ reference.x, atol=1e-3)

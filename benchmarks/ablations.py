@@ -1,0 +1,97 @@
+"""Why the exploration claims hold or not: the first 24 presses under variants of the method.
+
+Each variant runs both policies over the ten configurations and SEEDS seeds with budget 8 + 16
+and reports the cross-entropy after +8 and +16 samples and in how many of the 16 samples the
+proposed policy beats random. Writes benchmarks/results/ablations.md.
+
+    python benchmarks/ablations.py [--seeds 3] [--workers 2] [--only NAME,NAME]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from explore.cli import sim_rig
+from explore.episode import Budget, EpisodeSettings
+from explore.experiment import PolicySpec, SweepPlan, SweepResult, run_sweep
+from explore.gp import GPParams
+from explore.perception import PerceptionParams
+from sim.plate import bundled_configurations
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = EpisodeSettings(save_images=False)
+VARIANTS: dict[str, tuple[EpisodeSettings, PolicySpec]] = {
+    "default": (BASE, PolicySpec("proposed")),
+    "amplitude<=5": (replace(BASE, gp=GPParams(bounds=((5.0, 100.0), (0.5, 5.0)))), PolicySpec()),
+    "amplitude<=2": (replace(BASE, gp=GPParams(bounds=((5.0, 100.0), (0.5, 2.0)))), PolicySpec()),
+    "theta=(30,15) fixed": (replace(BASE, gp=GPParams(optimize=False)), PolicySpec()),
+    "theta=(30,3) fixed": (replace(BASE, gp=GPParams((30.0, 3.0), optimize=False)), PolicySpec()),
+    "length>=15": (replace(BASE, gp=GPParams(bounds=((15.0, 100.0), (0.5, 20.0)))), PolicySpec()),
+    "eps=1.0": (replace(BASE, perception=PerceptionParams(1.0, 4.0)), PolicySpec()),
+    "eps=2.0": (replace(BASE, perception=PerceptionParams(2.0, 4.0)), PolicySpec()),
+    "variance only": (BASE, PolicySpec(rule="objective")),
+    "discrepancy only": (BASE, PolicySpec(rule="discrepancy")),
+    "halton prior": (BASE, PolicySpec(prior="halton")),
+}
+
+
+def run_variant(name: str, seeds: int, workers: int, out: Path) -> SweepResult:
+    settings, proposed = VARIANTS[name]
+    plates = {p.stem: p.read_text() for p in bundled_configurations()}
+    plan = SweepPlan(
+        plates,
+        [replace(proposed, label="proposed"), PolicySpec("random")],
+        range(seeds),
+        Budget(8, 16, 0),
+        settings,
+    )
+    directory = out / name.replace("<=", "le").replace(">=", "ge").replace(" ", "_")
+    return run_sweep(plan, directory, sim_rig, workers=workers)
+
+
+def row(name: str, result: SweepResult) -> str:
+    ce = result.curves("ce_clusters")
+    prior = result.summaries[0].phases.count("prior")
+    window = slice(prior, prior + 16)
+    mean_p, mean_r = (np.nanmean(ce[p][:, window], axis=0) for p in ("proposed", "random"))
+    std_p, std_r = (np.nanstd(ce[p][:, window], axis=0, ddof=1) for p in ("proposed", "random"))
+    base = np.mean([s.baseline_ce["clusters"] for s in result.summaries])
+    return (
+        f"| {name} | {mean_p[7]:.3f} / {mean_r[7]:.3f} | {mean_p[15]:.3f} ± {std_p[15]:.3f} "
+        f"/ {mean_r[15]:.3f} ± {std_r[15]:.3f} | {int(np.sum(mean_p < mean_r))} "
+        f"| {int(np.sum(std_p < std_r))} | {base:.3f} |"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--only", help="comma-separated variant names")
+    parser.add_argument("--out", type=Path, default=ROOT / "runs" / "ablations")
+    args = parser.parse_args()
+    names = args.only.split(",") if args.only else list(VARIANTS)
+    lines = [
+        "| variant | CE +8 proposed / random | CE +16 proposed / random | proposed lower "
+        "(of 16) | smaller std (of 16) | base-rate CE |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name in names:
+        started = time.perf_counter()
+        lines.append(row(name, run_variant(name, args.seeds, args.workers, args.out)))
+        print(lines[-1], f"({time.perf_counter() - started:.0f} s)", flush=True)
+    path = ROOT / "benchmarks" / "results" / "ablations.md"
+    path.write_text(
+        f"Cross-entropy (clusters mask), 10 configurations x {args.seeds} seeds, budget 8 + 16; "
+        "written by benchmarks/ablations.py\n\n" + "\n".join(lines) + "\n"
+    )
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
