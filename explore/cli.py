@@ -27,6 +27,7 @@ from explore.experiment import (
     load_sweep,
     run_sweep,
 )
+from explore.gp import GPParams
 from explore.perception import PerceptionParams
 from explore.policies import Policy, ProposedPolicy, RandomPolicy
 from explore.results import load_result
@@ -191,6 +192,17 @@ def _add_episode_options(parser: argparse.ArgumentParser, seed: bool = True) -> 
     parser.add_argument(
         "--min-area", type=float, default=4.0, help="smallest cluster, mm^2 (default 4)"
     )
+    parser.add_argument(
+        "--theta",
+        default="30,15",
+        metavar="L,A",
+        help="GP kernel length (mm) and amplitude to start from (default 30,15)",
+    )
+    parser.add_argument(
+        "--fixed-theta",
+        action="store_true",
+        help="keep --theta instead of fitting it to the marginal likelihood at every press",
+    )
 
 
 def _policy(name: str, args: argparse.Namespace) -> Policy:
@@ -204,8 +216,16 @@ def _policy(name: str, args: argparse.Namespace) -> Policy:
 
 
 def _settings(args: argparse.Namespace, save_images: bool = True) -> EpisodeSettings:
+    try:
+        length, amplitude = (float(v) for v in args.theta.split(","))
+    except ValueError:
+        raise ConfigurationError(
+            f"--theta takes LENGTH_MM,AMPLITUDE (e.g. 30,15), got {args.theta!r}"
+        ) from None
     return EpisodeSettings(
-        perception=PerceptionParams(args.eps, args.min_area), save_images=save_images
+        perception=PerceptionParams(args.eps, args.min_area),
+        gp=GPParams(theta=(length, amplitude), optimize=not args.fixed_theta),
+        save_images=save_images,
     )
 
 
@@ -575,12 +595,15 @@ def _rig_command_line(args: argparse.Namespace, run_dir: Path) -> str:
     words = ["palpate rig", f"--{'resume' if begun else 'out'} {run_dir}", f"--port '{args.port}'"]
     words.append(f"--camera {args.camera}")
     options = ("config", "plate", "seed", "budget", "policy", "variance_stop", "prior", "rule")
-    for option in (*options, "eps", "min_area"):
+    for option in (*options, "eps", "min_area", "theta"):
         value = getattr(args, option)
         default = None if option in ("seed", "budget") else getattr(defaults, option)
         if value is None or value == default:
             continue
         words.append(f"--{option.replace('_', '-')} {value}")
+    for flag in ("fixed_theta", "no_images"):
+        if getattr(args, flag):
+            words.append(f"--{flag.replace('_', '-')}")
     return " ".join(words)
 
 

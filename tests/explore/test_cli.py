@@ -61,6 +61,7 @@ def test_run_compares_policies_and_writes_run_directories(tmp_path, capsys):
         (["run", "--policy", "greedy"], "unknown policy 'greedy'"),
         (["run", "--rule", "best"], "unknown selection rule 'best'"),
         (["run", "--seed", "-3"], "seed must be a non-negative integer"),
+        (["run", "--theta", "30"], "--theta takes LENGTH_MM,AMPLITUDE"),
         (["report", "/no/such/dir"], "is not a sweep directory"),
     ],
 )
@@ -99,3 +100,29 @@ def test_bench_then_report_give_the_same_table(tmp_path, capsys):
         capsys, "report", str(sweep / "episodes" / "c01" / "proposed" / "s0"), "--no-figures"
     )
     assert status == 0 and "1 episodes over 1 configurations" in out
+
+
+def test_a_fixed_theta_is_kept_at_every_press(tmp_path, capsys):
+    out_dir = tmp_path / "fixed"
+    status, _, err = _run(
+        capsys,
+        "run",
+        "--config",
+        "c04",
+        "--budget",
+        "4,2,2",
+        "--out",
+        str(out_dir),
+        "--no-images",
+        "--theta",
+        "25,4",
+        "--fixed-theta",
+    )
+    assert status == 0, err
+    thetas = {
+        tuple(json.loads(line)["theta"])
+        for line in (out_dir / "steps.jsonl").read_text().splitlines()
+    }
+    assert thetas == {(25.0, 4.0)}
+    settings = json.loads((out_dir / "run.json").read_text())["settings"]["gp"]
+    assert settings["optimize"] is False and settings["theta"] == [25.0, 4.0]
