@@ -4,7 +4,7 @@ Each variant runs both policies over the ten configurations and SEEDS seeds with
 and reports the cross-entropy after +8 and +16 samples and in how many of the 16 samples the
 proposed policy beats random. Writes benchmarks/results/ablations.md.
 
-    python benchmarks/ablations.py [--seeds 3] [--workers 2] [--only NAME,NAME]
+    python benchmarks/ablations.py [--seeds 3] [--workers 2] [--only "NAME;NAME"]
 """
 
 from __future__ import annotations
@@ -37,6 +37,11 @@ VARIANTS: dict[str, tuple[EpisodeSettings, PolicySpec]] = {
     "variance only": (BASE, PolicySpec(rule="objective")),
     "discrepancy only": (BASE, PolicySpec(rule="discrepancy")),
     "halton prior": (BASE, PolicySpec(prior="halton")),
+    "edge margin 7 mm": (replace(BASE, candidate_margin_mm=7.0), PolicySpec()),
+    "edge margin 7 mm + theta=(30,15) fixed": (
+        replace(BASE, candidate_margin_mm=7.0, gp=GPParams(optimize=False)),
+        PolicySpec(),
+    ),
 }
 
 
@@ -72,10 +77,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--only", help="comma-separated variant names")
+    parser.add_argument("--only", help="variant names separated by semicolons")
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "ablations")
     args = parser.parse_args()
-    names = args.only.split(",") if args.only else list(VARIANTS)
+    names = args.only.split(";") if args.only else list(VARIANTS)
     lines = [
         "| variant | CE +8 proposed / random | CE +16 proposed / random | proposed lower "
         "(of 16) | smaller std (of 16) | base-rate CE |",
@@ -86,11 +91,24 @@ def main() -> None:
         lines.append(row(name, run_variant(name, args.seeds, args.workers, args.out)))
         print(lines[-1], f"({time.perf_counter() - started:.0f} s)", flush=True)
     path = ROOT / "benchmarks" / "results" / "ablations.md"
+    rows = _merge(path, lines[2:])
     path.write_text(
         f"Cross-entropy (clusters mask), 10 configurations x {args.seeds} seeds, budget 8 + 16; "
-        "written by benchmarks/ablations.py\n\n" + "\n".join(lines) + "\n"
+        "written by benchmarks/ablations.py\n\n" + "\n".join(lines[:2] + rows) + "\n"
     )
     print(f"wrote {path}")
+
+
+def _merge(path: Path, new_rows: list[str]) -> list[str]:
+    """The table's rows: those already in ``path``, updated by ``new_rows``, in VARIANTS order."""
+
+    def name(row: str) -> str:
+        return row.split("|")[1].strip()
+
+    old = [r for r in path.read_text().splitlines() if r.startswith("| ")] if path.is_file() else []
+    by_name = {name(r): r for r in old[1:]}  # old[0] is the header
+    by_name.update({name(r): r for r in new_rows})
+    return [by_name[n] for n in VARIANTS if n in by_name]
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "benchmarks" / "figures"
 
 
+POLICIES = ("proposed", "random")
 MAPPING = Budget()  # the paper's 8 + 16 + 128
 EXPLORATION = Budget(8, 64, 0)  # the paper's Fig. 5: exploration up to +64 samples
 
@@ -79,6 +80,14 @@ def claims(exploration: SweepResult, mapping: SweepResult) -> list[str]:
     m_p = np.nanmean(mse["proposed"][:, explored:], axis=0)
     m_r = np.nanmean(mse["random"][:, explored:], axis=0)
     mapping_lower = int(np.sum(m_p < m_r))
+    not_lower = np.flatnonzero(m_p >= m_r)
+    from_on = int(not_lower[-1]) + 2 if not_lower.size else 1
+    uncertainty = {
+        name: [np.nanmean(exploration.curves(name)[p][:, prior:], axis=0) for p in POLICIES]
+        for name in ("var_max", "var_mean")
+    }
+    lower_var = {name: int(np.sum(a < b)) for name, (a, b) in uncertainty.items()}
+    samples = uncertainty["var_mean"][0].size
 
     def verdict(ok: bool) -> str:
         return "holds" if ok else "does not hold"
@@ -92,8 +101,11 @@ def claims(exploration: SweepResult, mapping: SweepResult) -> list[str]:
         f"- A knee near 14-16 samples: {verdict(10 <= knee_at <= 20)} (knee of the proposed "
         f"policy's mean CE over +0..+64 at +{knee_at}, by the Kneedle rule).",
         f"- Lower MSE throughout mapping: {verdict(mapping_lower == m_p.size)} (lower mean at "
-        f"{mapping_lower} of {m_p.size} mapping samples; at the end {m_p[-1]:.3f} against "
-        f"{m_r[-1]:.3f} mm^2).",
+        f"{mapping_lower} of {m_p.size} mapping samples, every one from +{from_on} on; at the "
+        f"end {m_p[-1]:.3f} against {m_r[-1]:.3f} mm^2).",
+        f"- Lower maximum and mean uncertainty during exploration (Fig. 5b): "
+        f"{verdict(min(lower_var.values()) == samples)} (max lower at {lower_var['var_max']} "
+        f"and mean at {lower_var['var_mean']} of {samples} samples).",
     ]
 
 

@@ -112,6 +112,9 @@ class EpisodeSettings:
         perception: Threshold and minimum cluster area.
         gp: Classifier settings.
         candidate_step_mm: Spacing of the candidate grid, mm (paper: 2.5).
+        candidate_margin_mm: Keep candidates this far from the workspace's edge, mm (paper: 0).
+            Variance is highest at the edge, so exploration goes there; on the paper's plate no
+            bead lies within 6.95 mm of it.
         metric_step_mm: Spacing of the grid of metrics, maps and topography, mm (paper: 0.5).
         metrics_every: Compute metrics every this many presses (and at the last one).
         save_images: Store each press's depth image in the run directory.
@@ -126,6 +129,7 @@ class EpisodeSettings:
     perception: PerceptionParams = field(default_factory=PerceptionParams)
     gp: GPParams = field(default_factory=GPParams)
     candidate_step_mm: float = 2.5
+    candidate_margin_mm: float = 0.0
     metric_step_mm: float = 0.5
     metrics_every: int = 1
     save_images: bool = True
@@ -138,6 +142,9 @@ class EpisodeSettings:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigurationError(f"{name} must be a positive number of mm, got {value!r}")
+        margin = self.candidate_margin_mm
+        if not (math.isfinite(margin) and margin >= 0):
+            raise ConfigurationError(f"candidate_margin_mm must be >= 0, got {margin!r}")
         if self.metrics_every < 1:
             raise ConfigurationError(f"metrics_every must be >= 1, got {self.metrics_every!r}")
         if self.blas_threads is not None and self.blas_threads < 1:
@@ -177,7 +184,9 @@ class Episode:
             raise DataError(
                 f"ground truth grid {truth.grid.shape} is not the metric grid {self.grid.shape}"
             )
-        self.candidates = Candidates(workspace, settings.candidate_step_mm)
+        self.candidates = Candidates(
+            workspace, settings.candidate_step_mm, settings.candidate_margin_mm
+        )
         self.gp: LaplaceGPC = settings.gp.build()
         self.height = HeightMap(self.grid)
         self.presses: list[tuple[float, float]] = []

@@ -47,13 +47,26 @@ class Candidates:
 
     A press takes its nearest grid point out of the candidates when it lies within half a grid
     step of it along both axes (the prior's off-grid points take out the cell they fall in).
+
+    Args:
+        workspace: The workspace the grid covers, mm.
+        step_mm: Grid spacing, mm.
+        margin_mm: Leave out the grid points closer than this to the workspace's edge, mm.
     """
 
-    def __init__(self, workspace: Workspace, step_mm: float = 2.5) -> None:
+    def __init__(self, workspace: Workspace, step_mm: float = 2.5, margin_mm: float = 0.0) -> None:
         self.workspace = workspace
         self.step_mm = float(step_mm)
         self.grid: Grid = workspace.grid(step_mm)
-        self.available = np.ones(self.grid.shape, dtype=bool)
+        inside_x = (self.grid.xs >= workspace.x_min + margin_mm - 1e-9) & (
+            self.grid.xs <= workspace.x_max - margin_mm + 1e-9
+        )
+        inside_y = (self.grid.ys >= workspace.y_min + margin_mm - 1e-9) & (
+            self.grid.ys <= workspace.y_max - margin_mm + 1e-9
+        )
+        self.available = inside_y[:, None] & inside_x[None, :]
+        if not self.available.any():
+            raise ConfigurationError(f"a {margin_mm} mm margin leaves no candidate points")
         self._unit_xs = (self.grid.xs - workspace.x_min) / workspace.width
         self._unit_ys = (self.grid.ys - workspace.y_min) / workspace.height
 

@@ -56,14 +56,17 @@ def _cell(values: np.ndarray, digits: int = 3) -> str:
 def _block(
     result: SweepResult, title: str, metric: str, after: str, marks: Sequence[int], digits: int
 ) -> list[str]:
+    """One metric's rows, or nothing when no episode reaches any of the marks."""
     label = "prior" if after == "prior" else "exploration"
     header = [f"{'policy':<12}"] + [f"{f'+{k}':>17}" for k in marks]
     lines = [f"{title} (samples past the {label})", "".join(header)]
+    measured = False
     for policy in result.policies():
         chosen = [s for s in result.summaries if s.policy == policy]
-        cells = [f"{_cell(_values(chosen, metric, after, k), digits):>17}" for k in marks]
-        lines.append(f"{policy:<12}" + "".join(cells))
-    return lines
+        values = [_values(chosen, metric, after, k) for k in marks]
+        measured |= any(v.size for v in values)
+        lines.append(f"{policy:<12}" + "".join(f"{_cell(v, digits):>17}" for v in values))
+    return lines if measured else []
 
 
 def summary_table(result: SweepResult) -> str:
@@ -85,7 +88,8 @@ def summary_table(result: SweepResult) -> str:
     ]
     lines = [f"{episodes} episodes over {configs} configurations; mean ± std over episodes"]
     for block in blocks:
-        lines += ["", *_block(result, *block)]
+        if rows := _block(result, *block):
+            lines += ["", *rows]
     return "\n".join(lines)
 
 

@@ -52,7 +52,7 @@ def test_inline_sweep_runs_every_episode_and_summarizes(tmp_path):
     assert set(curves) == {"proposed", "random"} and curves["proposed"].shape == (4, 12)
     assert (tmp_path / "episodes" / "a" / "proposed" / "s0" / "result.json").is_file()
     table = summary_table(result)
-    assert "proposed" in table and "±" in table and "Height MSE" in table
+    assert "proposed" in table and "±" in table and "Max latent variance" in table
     assert "GP refit" in time_table(result)
     reloaded = load_sweep(tmp_path)
     assert _series(reloaded) == _series(result)
@@ -166,3 +166,9 @@ def test_summary_json_round_trip_keeps_nan():
     )
     again = EpisodeSummary.from_json(summary.to_json())
     assert np.isnan(again.series["ce_clusters"][0]) and again.key == summary.key
+
+
+def test_the_table_leaves_out_metrics_no_episode_reached(tmp_path):
+    plan = SweepPlan({"a": "0"}, [PolicySpec("random")], (0,), Budget(4, 4, 0), SETTINGS)
+    table = summary_table(run_sweep(plan, tmp_path, disc_rig_factory, engine="inline"))
+    assert "Cross-entropy" in table and "Height MSE" not in table

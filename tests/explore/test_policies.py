@@ -115,3 +115,14 @@ def test_candidates_take_out_the_cell_a_press_falls_in():
     candidates.mark_pressed(300.0, 90.4)  # nearest (300.0, 90.0), 0.4 mm away
     assert candidates.count() == 121 * 37 - 2
     assert not candidates.available[8, 4] and not candidates.available[36, 120]
+
+
+def test_a_candidate_margin_keeps_presses_off_the_edge():
+    candidates = Candidates(WS, margin_mm=7.0)
+    ys, xs = np.nonzero(candidates.available)
+    grid = candidates.grid
+    assert grid.xs[xs].min() >= 7.0 and grid.xs[xs].max() <= 293.0
+    assert grid.ys[ys].min() >= 7.0 and grid.ys[ys].max() <= 83.4
+    assert candidates.count() == 115 * 31
+    with pytest.raises(ConfigurationError, match="no candidate points"):
+        Candidates(WS, margin_mm=50.0)
