@@ -100,10 +100,6 @@ def test_bad_seed_and_budget():
         Budget(0, 0, 0)
 
 
-class _Interrupt(Exception):
-    pass
-
-
 def _interrupt_after(k):
     def callback(record):
         if record.index == k - 1:
@@ -112,22 +108,20 @@ def _interrupt_after(k):
     return callback
 
 
+def _run_until_interrupted(k, rig, policy, run_dir, **kwargs):
+    """Run an episode into ``run_dir`` that Ctrl-C stops after ``k`` presses."""
+    kwargs = {"budget": SMALL, "settings": FAST, **kwargs}
+    with pytest.raises(KeyboardInterrupt):
+        run_episode(rig, policy, run_dir=run_dir, on_step=_interrupt_after(k), **kwargs)
+
+
 @pytest.mark.parametrize("policy_class", [ProposedPolicy, RandomPolicy])
 def test_an_interrupted_run_resumes_to_the_same_result(tmp_path, policy_class):
     budget = Budget(4, 6, 8)
     full = run_episode(
         _rig(), policy_class(), seed=3, budget=budget, settings=FAST, run_dir=tmp_path / "full"
     )
-    with pytest.raises(KeyboardInterrupt):
-        run_episode(
-            _rig(),
-            policy_class(),
-            seed=3,
-            budget=budget,
-            settings=FAST,
-            run_dir=tmp_path / "cut",
-            on_step=_interrupt_after(7),
-        )
+    _run_until_interrupted(7, _rig(), policy_class(), tmp_path / "cut", seed=3, budget=budget)
     rig = _rig()
     resumed = run_episode(
         rig,
@@ -151,16 +145,7 @@ def test_resume_after_a_power_cut_mid_line_and_mid_touch(tmp_path):
     budget = Budget(4, 4, 4)
     full = run_episode(_rig(), ProposedPolicy(), seed=1, budget=budget, settings=FAST)
     run_dir = tmp_path / "run"
-    with pytest.raises(KeyboardInterrupt):
-        run_episode(
-            _rig(),
-            ProposedPolicy(),
-            seed=1,
-            budget=budget,
-            settings=FAST,
-            run_dir=run_dir,
-            on_step=_interrupt_after(6),
-        )
+    _run_until_interrupted(6, _rig(), ProposedPolicy(), run_dir, seed=1, budget=budget)
     steps = run_dir / "steps.jsonl"
     steps.write_bytes(steps.read_bytes()[:-10])  # the 6th line is cut short
     touch = run_dir / "touches" / "00005.npz"
@@ -241,16 +226,7 @@ def test_load_result_reads_back_what_the_run_wrote(tmp_path):
 
 def test_load_result_of_an_unfinished_run_gives_its_steps(tmp_path):
     run_dir = tmp_path / "run"
-    with pytest.raises(KeyboardInterrupt):
-        run_episode(
-            _rig(),
-            RandomPolicy(),
-            seed=0,
-            budget=SMALL,
-            settings=FAST,
-            run_dir=run_dir,
-            on_step=_interrupt_after(5),
-        )
+    _run_until_interrupted(5, _rig(), RandomPolicy(), run_dir, seed=0)
     loaded = load_result(run_dir)
     assert len(loaded.steps) == 5 and loaded.truth is not None
     assert loaded.final.probability.shape == loaded.grid.shape
@@ -266,16 +242,7 @@ def test_rig_artifacts_are_stored_once_with_the_run(tmp_path):
             return {"reference_frame": np.full((4, 4), self.frame_value, dtype=np.uint8)}
 
     run_dir = tmp_path / "run"
-    with pytest.raises(KeyboardInterrupt):
-        run_episode(
-            Camera(7),
-            RandomPolicy(),
-            seed=0,
-            budget=SMALL,
-            settings=FAST,
-            run_dir=run_dir,
-            on_step=_interrupt_after(3),
-        )
+    _run_until_interrupted(3, Camera(7), RandomPolicy(), run_dir, seed=0)
     stored = np.load(run_dir / "rig.npz", allow_pickle=False)["reference_frame"]
     assert stored.dtype == np.uint8 and np.all(stored == 7)
     run_episode(
