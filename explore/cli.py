@@ -614,7 +614,7 @@ def _rig(args: argparse.Namespace) -> int:
         raise ConfigurationError("palpate rig needs --port URL and --camera SOURCE")
     default_dir = f"runs/rig-{time.strftime('%Y%m%d-%H%M%S')}-s{args.seed}"
     run_dir = Path(args.resume or args.out or default_dir)
-    steps = _RigSteps(run_dir, _Progress(_budget(args.budget).total, "rig"))
+    steps = _RigSteps(_Progress(_budget(args.budget).total, "rig"))
     try:
         result, wall_s = _rig_episode(args, run_dir, steps)
     except PositionLost as error:
@@ -653,8 +653,8 @@ def _recorded(run_dir: Path, steps: _RigSteps) -> int:
 class _RigSteps:
     """Per-press callback of a rig episode: counts the presses and shows progress."""
 
-    def __init__(self, run_dir: Path, progress: _Progress) -> None:
-        self.run_dir, self.progress = run_dir, progress
+    def __init__(self, progress: _Progress) -> None:
+        self.progress = progress
         self.rig: Rig | None = None
         self.done = 0
 

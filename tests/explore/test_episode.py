@@ -108,6 +108,12 @@ def _interrupt_after(k):
     return callback
 
 
+def _resume(rig, policy, run_dir, seed):
+    return run_episode(
+        rig, policy, seed=seed, budget=SMALL, settings=FAST, run_dir=run_dir, resume=True
+    )
+
+
 def _run_until_interrupted(k, rig, policy, run_dir, **kwargs):
     """Run an episode into ``run_dir`` that Ctrl-C stops after ``k`` presses."""
     kwargs = {"budget": SMALL, "settings": FAST, **kwargs}
@@ -163,25 +169,9 @@ def test_resume_with_other_settings_or_another_rig_is_refused(tmp_path):
     run_dir = tmp_path / "run"
     run_episode(_rig(), RandomPolicy(), seed=1, budget=SMALL, settings=FAST, run_dir=run_dir)
     with pytest.raises(ConfigurationError, match=r"run.seed = 1"):
-        run_episode(
-            _rig(),
-            RandomPolicy(),
-            seed=2,
-            budget=SMALL,
-            settings=FAST,
-            run_dir=run_dir,
-            resume=True,
-        )
+        _resume(_rig(), RandomPolicy(), run_dir, seed=2)
     with pytest.raises(ConfigurationError, match=r"rig.identity.seed"):
-        run_episode(
-            _rig(seed=9),
-            RandomPolicy(),
-            seed=1,
-            budget=SMALL,
-            settings=FAST,
-            run_dir=run_dir,
-            resume=True,
-        )
+        _resume(_rig(seed=9), RandomPolicy(), run_dir, seed=1)
     with pytest.raises(ConfigurationError, match="already holds a run"):
         run_episode(_rig(), RandomPolicy(), seed=1, budget=SMALL, settings=FAST, run_dir=run_dir)
 
@@ -198,15 +188,7 @@ def test_a_run_directory_from_another_configuration_diverges(tmp_path):
     arrays["position"] = arrays["position"] + 1.0
     np.savez_compressed(path, **arrays)
     with pytest.raises(DataError, match="does not belong to this configuration"):
-        run_episode(
-            _rig(),
-            RandomPolicy(),
-            seed=1,
-            budget=SMALL,
-            settings=FAST,
-            run_dir=run_dir,
-            resume=True,
-        )
+        _resume(_rig(), RandomPolicy(), run_dir, seed=1)
 
 
 def test_load_result_reads_back_what_the_run_wrote(tmp_path):
