@@ -3,7 +3,8 @@
 A random agent and the proposed policy (as an agent) play whole default episodes (8 + 16 + 128
 presses, 640 x 640 sensor, 0.5 mm metric grid, 64 x 64 deformation); `run_episode` with the
 same policy, rig and seed gives the per-stage times of the same work. "cold" is a new
-configuration's first episode (its relief tiles are rendered as it goes), "warm" a later one. A
+configuration's first episode (its relief tiles are rendered as it goes), "warm" a later one on
+the same plate and seed, "new plates" episodes that each draw a new plate, as learning does. A
 reduced setting (160 px sensor, 1 mm metric grid) is timed for contrast. Each row keeps the
 fastest of --repeats runs. Writes benchmarks/results/speed_env.json.
 
@@ -115,6 +116,7 @@ def rows_of(kwargs: dict[str, Any], seed: int, repeats: int, full: bool) -> dict
         return row
 
     rows = {"random_cold": fastest(cold, repeats)}
+    rows["random_new_plates"] = new_plates(kwargs, seed)
     env = gymnasium.make(ENV_ID, **kwargs)
     play(env, None, seed)  # renders the relief tiles the later episodes reuse
     rows["random_warm"] = fastest(lambda: play(env, None, seed), repeats)
@@ -124,6 +126,27 @@ def rows_of(kwargs: dict[str, Any], seed: int, repeats: int, full: bool) -> dict
         rows["run_episode_proposed_warm"] = fastest(lambda: reference(env, seed), repeats)
     env.close()
     return rows
+
+
+def new_plates(kwargs: dict[str, Any], seed: int, episodes: int = 4) -> dict[str, Any]:
+    """How a learner meets the env: every reset draws a new plate (its relief rendered as it goes).
+
+    The env's first episode is left out (the process's one-time costs: the plate mesh, the
+    bead-free plate's relief); the row is the mean over the next ``episodes``.
+    """
+    env = gymnasium.make(ENV_ID, **kwargs)
+    play(env, None, seed)
+    rows = [play(env, None, seed + 1 + k) for k in range(episodes)]
+    env.close()
+    steps = sum(row["presses"] for row in rows)
+    seconds = sum(row["presses"] / row["steps_per_s"] for row in rows)
+    return {
+        "presses": steps,
+        "episodes": episodes,
+        "reset_s": statistics.mean(row["reset_s"] for row in rows),
+        "steps_per_s": steps / seconds,
+        "steps_per_s_with_resets": steps / (seconds + sum(row["reset_s"] for row in rows)),
+    }
 
 
 def vector(kwargs: dict[str, Any], envs: int, seed: int, repeats: int) -> dict[str, Any]:

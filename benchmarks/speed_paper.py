@@ -64,7 +64,7 @@ def main() -> None:
     args = parser.parse_args()
     rows: dict[str, dict] = {}
     paper: dict | None = None
-    for every in [1, *(int(n) for n in args.every.split(","))]:
+    for every in [1, *(int(n) for n in args.every.split(",") if n)]:
         directory = args.out / f"refit-every-{every}"
         shutil.rmtree(directory, ignore_errors=True)
         started = time.perf_counter()

@@ -331,7 +331,7 @@ class LaplaceGPC:
         """The training kernel K at ``theta`` and K_f = K + nu I."""
         K_rbf = self._train_kernel(theta)
         K = K_rbf.copy()
-        K[np.diag_indices_from(K)] += self.nu
+        K.flat[:: K.shape[0] + 1] += self.nu
         return K_rbf, K
 
     def _laplace(
@@ -357,7 +357,7 @@ class LaplaceGPC:
             sqrt_w = np.sqrt(w)
             chol = _chol_b(K, sqrt_w)
             b = w * f + (y - pi)
-            a_step = b - sqrt_w * linalg.cho_solve((chol, True), sqrt_w * (K @ b))
+            a_step = b - sqrt_w * _cho_solve(chol, sqrt_w * (K @ b))
             f_step = K @ a_step
             a_new, f_new, new_objective, full = _backtrack(a, f, objective, a_step, f_step, y, m)
             step = float(np.max(np.abs(f_new - f)))
@@ -543,8 +543,23 @@ def _cho_inverse(chol: np.ndarray) -> np.ndarray:
 
 def _chol_b(K: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
     B = sqrt_w[:, None] * K * sqrt_w[None, :]
-    B[np.diag_indices_from(B)] += 1.0
-    return linalg.cholesky(B, lower=True, check_finite=False)
+    B.flat[:: B.shape[0] + 1] += 1.0
+    # LAPACK's potrf as scipy.linalg.cholesky calls it (the same factor), without the wrapper's
+    # checks, which cost as much as the factorization at the sizes of an episode.
+    chol, info = lapack.dpotrf(B, lower=1, clean=1, overwrite_a=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(
+            f"B = I + W^1/2 K W^1/2 is not positive definite (potrf {info})"
+        )
+    return chol
+
+
+def _cho_solve(chol: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve ``chol @ chol.T x = b`` (LAPACK potrs, as scipy.linalg.cho_solve calls it)."""
+    x, info = lapack.dpotrs(chol, b, lower=1)
+    if info != 0:
+        raise DataError(f"bad argument {-info} to potrs")
+    return x
 
 
 def _check_points(X: np.ndarray, what: str) -> np.ndarray:

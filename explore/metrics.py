@@ -79,15 +79,17 @@ def average_precision(probability: np.ndarray, presence: np.ndarray) -> float:
     nothing scores the base rate. NaN when ``presence`` is empty.
     """
     _check_pair(probability, presence, "probability map")
-    truth = presence.ravel()
+    truth = presence.ravel().astype(bool, copy=False)
     positives = int(np.count_nonzero(truth))
     if positives == 0:
         return math.nan
-    order = np.argsort(-probability.ravel(), kind="stable")
-    ranked, hits = probability.ravel()[order], truth[order]
-    # One step per distinct score: tied cells enter the curve together.
+    scores = probability.ravel()
+    ranked = np.sort(scores)[::-1]
+    # One step per distinct score: tied cells enter the curve together. The true positives at a
+    # score are the present cells scoring at least that much, so no cell needs its rank (a sort
+    # of the scores alone is twice as fast as the argsort, and the counts are the same integers).
     last_of_tie = np.flatnonzero(np.diff(ranked, append=-np.inf) != 0)
-    tp = np.cumsum(hits, dtype=np.int64)[last_of_tie]
+    tp = positives - np.searchsorted(np.sort(scores[truth]), ranked[last_of_tie], side="left")
     precision = tp / (last_of_tie + 1.0)
     gained = np.diff(tp, prepend=0) / positives
     return float(np.sum(gained * precision))

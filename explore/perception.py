@@ -95,9 +95,11 @@ def deformation(touch: Touch, eps_mm: float = 1.55) -> np.ndarray:
 
     |depth - reference| inside ``valid``; values at or below ``eps_mm`` become 0.
     """
-    delta = np.abs(touch.depth - touch.reference)
-    delta[~touch.valid] = 0.0
-    delta[delta <= eps_mm] = 0.0
+    # OpenCV's absdiff and to-zero threshold give numpy's floats bit for bit, in a tenth of the
+    # time (both compare in float32: values equal to float32(eps) become 0).
+    delta = cv2.absdiff(touch.depth, touch.reference)
+    cv2.threshold(delta, eps_mm, 0.0, cv2.THRESH_TOZERO, dst=delta)
+    delta *= touch.valid  # the depth is finite (a `Touch` checks it), so this zeroes exactly
     return delta
 
 
@@ -119,8 +121,8 @@ def observations(touch: Touch, eps_mm: float = 1.55, min_area_mm2: float = 4.0) 
 
 
 def _clusters(touch: Touch, delta: np.ndarray, min_area_mm2: float) -> list[Cluster]:
-    mask = np.where(delta > 0, np.uint8(255), np.uint8(0))
-    if not mask.any():
+    mask = cv2.compare(delta, 0.0, cv2.CMP_GT)  # 255 where delta > 0, else 0
+    if not cv2.countNonZero(mask):
         return []
     edges = cv2.Canny(mask, _CANNY_LOW, _CANNY_HIGH)
     contours, _ = cv2.findContours(edges, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -152,11 +154,20 @@ def _clusters(touch: Touch, delta: np.ndarray, min_area_mm2: float) -> list[Clus
 
 
 def _cloud(touch: Touch, delta: np.ndarray, clusters: tuple[Cluster, ...]) -> np.ndarray:
+    if not clusters:
+        return np.zeros((0, 3), dtype=np.float32)
+    hulls = [np.rint(cluster.hull).astype(np.int32) for cluster in clusters]
     accepted = np.zeros(delta.shape, dtype=np.uint8)
-    for cluster in clusters:
-        cv2.fillPoly(accepted, [np.rint(cluster.hull).astype(np.int32)], 1)
-    v, u = np.nonzero((delta > 0) & (accepted > 0))
+    for hull in hulls:
+        cv2.fillPoly(accepted, [hull], 1)
+    # Only the hulls' bounding box can hold accepted pixels; scanning it alone finds the same
+    # pixels in the same (row-major) order as scanning the whole image.
+    corners = np.concatenate(hulls)
+    (u0, v0), (u1, v1) = np.maximum(corners.min(axis=0), 0), corners.max(axis=0) + 1
+    box = (slice(v0, v1), slice(u0, u1))
+    v, u = np.nonzero((delta[box] > 0) & (accepted[box] > 0))
     if v.size == 0:
         return np.zeros((0, 3), dtype=np.float32)
+    v, u = v + v0, u + u0
     xy = touch.pixels_to_workspace(v, u)
     return np.column_stack([xy, delta[v, u]]).astype(np.float32)

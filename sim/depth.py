@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import threading
 from typing import Protocol
 
 import cv2
@@ -167,9 +168,23 @@ class ReliefCache:
     bilinear interpolation of the four lattice neighbours of each pixel, so a press on the
     lattice gives exactly the pass's own image. Tiles are fixed, so a press's relief does not
     depend on which presses came before.
+
+    Args:
+        source: The depth pass that renders a tile.
+        workspace: The area the cache covers, mm.
+        blank: A cache on the same lattice of a scene that differs only by what lies outside
+            the ``free`` tiles (the bead-free plate): those tiles are copied from it, rendered
+            there once for every scene that shares it.
+        free: ``(rows, cols)`` bool, the tiles to copy from ``blank`` (see `tile_extent`).
     """
 
-    def __init__(self, source: DepthPass, workspace: Workspace) -> None:
+    def __init__(
+        self,
+        source: DepthPass,
+        workspace: Workspace,
+        blank: ReliefCache | None = None,
+        free: np.ndarray | None = None,
+    ) -> None:
         self.source = source
         self.size_px = source.size_px
         self.mm_per_px = source.mm_per_px
@@ -184,6 +199,18 @@ class ReliefCache:
         self._built = np.zeros(self._tiles, dtype=bool)
         self._image = np.zeros((self._tiles[0] * n, self._tiles[1] * n), dtype=np.float32)
         self.workspace = workspace
+        self._blank, self._free = blank, np.zeros(self._tiles, dtype=bool)
+        if blank is not None:
+            if (blank._x0, blank._y0, blank._image.shape) != (
+                self._x0,
+                self._y0,
+                self._image.shape,
+            ):
+                raise ValueError("the blank relief cache lies on another lattice")
+            if free is not None:
+                self._free = np.asarray(free, dtype=bool).reshape(self._tiles)
+        # The source's model is one MjData: two threads rendering at once would garble both.
+        self._lock = threading.Lock()
 
     @property
     def tiles_built(self) -> int:
@@ -194,6 +221,18 @@ class ReliefCache:
     def tile_count(self) -> int:
         """Number of tiles that cover the workspace."""
         return int(self._built.size)
+
+    @property
+    def tiles(self) -> tuple[int, int]:
+        """The tile lattice, (rows, cols); row 0 at +y, column 0 at -x."""
+        return self._tiles
+
+    def tile_extent(self, tile_row: int, tile_col: int) -> Workspace:
+        """The rectangle of a tile's pixel centres, mm: every ray the tile's pass casts."""
+        n, pitch = self.size_px, self.mm_per_px
+        x0 = self._x0 + tile_col * n * pitch
+        y1 = self._y0 - tile_row * n * pitch
+        return Workspace(x0, x0 + (n - 1) * pitch, y1 - (n - 1) * pitch, y1)
 
     def build_all(self) -> None:
         """Render every tile now rather than on first use."""
@@ -240,16 +279,28 @@ class ReliefCache:
                 self._ensure(tile_row, tile_col)
         return cv2.remap(self._image, fu, fv, cv2.INTER_LINEAR)
 
+    def tile(self, tile_row: int, tile_col: int) -> np.ndarray:
+        """The ``(size_px, size_px)`` relief of one tile (rendered now if not yet), float32 mm."""
+        self._ensure(tile_row, tile_col)
+        n = self.size_px
+        return self._image[tile_row * n : (tile_row + 1) * n, tile_col * n : (tile_col + 1) * n]
+
     def _ensure(self, tile_row: int, tile_col: int) -> None:
         if self._built[tile_row, tile_col]:
             return
-        n, pitch = self.size_px, self.mm_per_px
-        x = self._x0 + (tile_col * n + (n - 1) / 2) * pitch
-        y = self._y0 - (tile_row * n + (n - 1) / 2) * pitch
-        rows = slice(tile_row * n, (tile_row + 1) * n)
-        cols = slice(tile_col * n, (tile_col + 1) * n)
-        self._image[rows, cols] = self.source.relief(x, y)
-        self._built[tile_row, tile_col] = True
+        with self._lock:
+            if self._built[tile_row, tile_col]:
+                return  # another thread rendered it while this one waited
+            n, pitch = self.size_px, self.mm_per_px
+            rows = slice(tile_row * n, (tile_row + 1) * n)
+            cols = slice(tile_col * n, (tile_col + 1) * n)
+            if self._blank is not None and self._free[tile_row, tile_col]:
+                self._image[rows, cols] = self._blank.tile(tile_row, tile_col)
+            else:
+                x = self._x0 + (tile_col * n + (n - 1) / 2) * pitch
+                y = self._y0 - (tile_row * n + (n - 1) / 2) * pitch
+                self._image[rows, cols] = self.source.relief(x, y)
+            self._built[tile_row, tile_col] = True
 
     def close(self) -> None:
         """Close the source pass."""

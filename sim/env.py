@@ -36,6 +36,7 @@ from palpate.sim.geometry import PlateGeometry
 from palpate.sim.params import SensorParams
 from palpate.sim.plate import BeadConfiguration, generate
 from palpate.sim.rig import SimRig
+from palpate.sim.sensor import DenseTact
 
 __all__ = [
     "DEFORMATION_LIMIT_MM",
@@ -190,6 +191,7 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float64)
         self.observation_space = self._observation_space()
         self._rig: SimRig | None = None
+        self._device: DenseTact | None = None
         self._episode: Episode | None = None
         self._episode_seed: int | None = None
         self._ce = math.log(2.0)
@@ -361,7 +363,8 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
     def close(self) -> None:
         """Free the simulator; a closed environment can be reset again."""
         if self._rig is not None:
-            self._rig.close()
+            self._rig.close()  # the rig only borrows the sensor: it is closed next
+        self._close_device()
         self._rig, self._episode = None, None
 
     # ------------------------------------------------------------------ helpers
@@ -392,17 +395,34 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         return np.clip(2.0 * unit - 1.0, -1.0, 1.0)
 
     def _rig_for(self, configuration: BeadConfiguration, seed: int) -> SimRig:
-        """The rig of (configuration, seed): the current one if it matches (its scene is built)."""
+        """The rig of (configuration, seed), on the current sensor if the plate is the same.
+
+        The sensor (its scene and relief cache) depends on the plate only, so a new seed on the
+        same plate presses the same relief with other noise, as `sim.rig.sim_rig` does.
+        """
         rig = self._rig
         if rig is not None and rig.seed == seed and rig.configuration == configuration:
             return rig
         if rig is not None:
-            rig.close()
-        log.debug("building a SimRig for %d beads, seed %d", configuration.count, seed)
+            rig.close()  # it leaves the sensor open: the env owns that
+        if self._device is None or rig is None or rig.configuration != configuration:
+            self._close_device()
+            log.debug("building the sensor for %d beads", configuration.count)
+            self._device = DenseTact(configuration, self.plate, self.sensor, self.workspace)
         self._rig = SimRig(
-            configuration, seed=seed, sensor=self.sensor, plate=self.plate, workspace=self.workspace
+            configuration,
+            seed=seed,
+            sensor=self.sensor,
+            plate=self.plate,
+            workspace=self.workspace,
+            device=self._device,
         )
         return self._rig
+
+    def _close_device(self) -> None:
+        if self._device is not None:
+            self._device.close()
+        self._device = None
 
     def _measure(self) -> dict[str, float]:
         """The metrics of the current maps: all of them, or the fast reward's (candidate grid)."""

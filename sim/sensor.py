@@ -7,6 +7,7 @@ the sensor's depth image; every parameter is a field of `SensorParams`.
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import cv2
@@ -14,7 +15,13 @@ import numpy as np
 
 from palpate.explore.rig import Workspace
 from palpate.sim.contact import ContactModel
-from palpate.sim.depth import DepthPass, OpenGLDepth, ReliefCache, open_depth_pass
+from palpate.sim.depth import (
+    DepthPass,
+    OpenGLDepth,
+    RangefinderDepth,
+    ReliefCache,
+    open_depth_pass,
+)
 from palpate.sim.geometry import PlateGeometry
 from palpate.sim.params import SensorParams
 from palpate.sim.plate import BeadConfiguration
@@ -73,14 +80,13 @@ class DenseTact:
         # true pose (`relief`), and only the touch reports the nominal one.
         params = params.true_sensor()
         self.physical = params
-        model = load_scene(configuration, plate, params)
-        source = open_depth_pass(params.renderer, model, park_position(plate), plate.tip_z_mm)
+        source = _depth_pass(configuration, plate, params)
         self.renderer = "opengl" if isinstance(source, OpenGLDepth) else "rangefinder"
-        self.depth_pass: DepthPass = (
-            ReliefCache(source, _cache_area(workspace, self.params))
-            if params.relief == "cache"
-            else source
-        )
+        self.depth_pass: DepthPass = source
+        if params.relief == "cache":
+            self.depth_pass = _relief_cache(
+                source, configuration, plate, params, _cache_area(workspace, self.params)
+            )
         self.contact = ContactModel(params, plate)
         self.reference = reference_image(params)
         self.valid = valid_mask(params)
@@ -132,6 +138,74 @@ class DenseTact:
     def close(self) -> None:
         """Release the depth pass."""
         self.depth_pass.close()
+
+
+def _depth_pass(
+    configuration: BeadConfiguration, plate: PlateGeometry, physical: SensorParams
+) -> DepthPass:
+    model = load_scene(configuration, plate, physical)
+    return open_depth_pass(physical.renderer, model, park_position(plate), plate.tip_z_mm)
+
+
+def _relief_cache(
+    source: DepthPass,
+    configuration: BeadConfiguration,
+    plate: PlateGeometry,
+    physical: SensorParams,
+    area: Workspace,
+) -> ReliefCache:
+    """The relief cache of a scene; tiles that no bead reaches come from the shared blank plate.
+
+    The camera is orthographic: a ray sees a bead only if it passes within the bead's radius of
+    its centre, so a tile whose rays all pass farther (with two pixels to spare) casts the same
+    rays as in the bead-free scene, which the ray caster answers bit for bit the same (each
+    geom's hit is computed alone, and the nearest one wins). Only the rangefinder is shared: an
+    OpenGL context belongs to its thread, and a rasterized depth buffer is not promised exact.
+    """
+    if not isinstance(source, RangefinderDepth) or configuration.count == 0:
+        return ReliefCache(source, area)
+    blank = _blank_cache(plate, physical, area)
+    reach = plate.bead_radius_mm + 2 * source.mm_per_px
+    centres = configuration.centres_mm(plate)
+    rows, cols = blank.tiles
+    free = [
+        [_clear_of(blank.tile_extent(r, c), centres, reach) for c in range(cols)]
+        for r in range(rows)
+    ]
+    return ReliefCache(source, area, blank=blank, free=np.array(free))
+
+
+def _clear_of(extent: Workspace, centres: np.ndarray, reach_mm: float) -> bool:
+    """Whether every point of ``extent`` lies farther than ``reach_mm`` from all ``centres``."""
+    dx = np.maximum(np.maximum(extent.x_min - centres[:, 0], centres[:, 0] - extent.x_max), 0)
+    dy = np.maximum(np.maximum(extent.y_min - centres[:, 1], centres[:, 1] - extent.y_max), 0)
+    return bool(np.all(np.hypot(dx, dy) > reach_mm))
+
+
+def _blank_cache(plate: PlateGeometry, physical: SensorParams, area: Workspace) -> ReliefCache:
+    """The process's relief cache of the bead-free plate, shared by every scene on the same lattice.
+
+    A sweep or a learning env meets plate after plate; each plate then renders only the tiles
+    its beads reach, and the bead-free ones once per process.
+    """
+    key = (plate, physical, area)
+    with _BLANKS_LOCK:
+        cache = _BLANKS.pop(key, None)
+        if cache is None:
+            empty = BeadConfiguration.empty(plate)
+            model = load_scene(empty, plate, physical)
+            source = RangefinderDepth(model, park_position(plate), plate.tip_z_mm)
+            cache = ReliefCache(source, area)
+        _BLANKS[key] = cache  # most recently used last
+        while len(_BLANKS) > _BLANKS_KEPT:
+            _BLANKS.pop(next(iter(_BLANKS)))
+    return cache
+
+
+# The bead-free plates' relief caches by (plate, sensor, area): a few MB each (see _blank_cache).
+_BLANKS: dict[tuple[PlateGeometry, SensorParams, Workspace], ReliefCache] = {}
+_BLANKS_LOCK = threading.Lock()
+_BLANKS_KEPT = 4
 
 
 def _mounted_grid(

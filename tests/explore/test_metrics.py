@@ -100,6 +100,14 @@ def test_average_precision_matches_sklearn_with_and_without_ties(decimals):
     )
 
 
+def test_average_precision_takes_a_0_1_mask_and_zero_scores():
+    p = np.where(RNG.random((20, 30)) < 0.4, 0.0, RNG.random((20, 30)))  # a block of tied zeros
+    mask = RNG.random((20, 30)) < 0.3
+    expected = average_precision_score(mask.ravel(), p.ravel())
+    assert average_precision(p, mask.astype(np.uint8)) == pytest.approx(expected, rel=1e-12)
+    assert average_precision(-0.0 * p, mask) == pytest.approx(mask.mean())
+
+
 def test_a_map_that_predicts_nothing_scores_the_base_rate_and_empty_truth_is_undefined():
     mask = RNG.random((20, 20)) < 0.3
     assert average_precision(np.full(mask.shape, 0.4), mask) == pytest.approx(mask.mean())

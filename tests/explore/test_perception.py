@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 import pytest
 
@@ -114,3 +115,38 @@ def test_bad_parameters_are_configuration_errors():
         PerceptionParams(eps_mm=-1)
     with pytest.raises(ConfigurationError, match="min_area_mm2"):
         PerceptionParams(min_area_mm2=float("nan"))
+
+
+def test_deformation_equals_numpy_s_formula_bit_for_bit_at_the_threshold():
+    rng = np.random.default_rng(3)
+    reference = rng.uniform(0.0, 5.0, (H, W)).astype(np.float32)
+    depth = reference + rng.normal(0.0, 1.6, (H, W)).astype(np.float32)
+    eps = np.float32(1.55)
+    # Deformations exactly at, just below and just above float32(eps), of either sign.
+    edge = [eps, np.nextafter(eps, 0), np.nextafter(eps, 9), -eps, 0, 9]
+    depth[0, :6] = np.array(edge, dtype=np.float32)
+    reference[0, :6] = 0.0
+    valid = rng.random((H, W)) > 0.3
+    touch = Touch(100.0, 50.0, depth, reference, MM, valid, 12.0)
+    for eps_mm in (1.55, 0.0, float(np.nextafter(eps, 9))):
+        expected = np.abs(depth - reference)
+        expected[~valid] = 0.0
+        expected[expected <= eps_mm] = 0.0
+        got = deformation(touch, eps_mm)
+        assert got.dtype == np.float32
+        np.testing.assert_array_equal(got.view(np.uint32), expected.view(np.uint32))
+
+
+def test_point_cloud_equals_a_scan_of_the_whole_image():
+    # Three clusters, one cut by the image's edge, one too small to count.
+    touch = _touch([(5, 100, 15, 3.0), (120, 60, 20, 2.5), (170, 170, 1, 3.0)], noise=0.4)
+    result = perceive(touch)
+    assert len(result.clusters) == 2
+    accepted = np.zeros((H, W), dtype=np.uint8)
+    for cluster in result.clusters:
+        cv2.fillPoly(accepted, [np.rint(cluster.hull).astype(np.int32)], 1)
+    v, u = np.nonzero((result.deformation > 0) & (accepted > 0))
+    xy = touch.pixels_to_workspace(v, u)
+    expected = np.column_stack([xy, result.deformation[v, u]]).astype(np.float32)
+    np.testing.assert_array_equal(result.cloud, expected)
+    assert perceive(_touch([], noise=0.3)).cloud.shape == (0, 3)

@@ -141,3 +141,41 @@ def test_opengl_depth_agrees_with_the_rangefinder():
         pytest.skip(f"no EGL OpenGL on this machine: {done.stdout.strip()}")
     assert done.returncode == 0, done.stderr
     assert "ok" in done.stdout
+
+
+def test_blank_tiles_are_copied_and_the_others_rendered():
+    blank = ReliefCache(_pass(BeadConfiguration.empty()), Workspace())
+    free = np.zeros(blank.tiles, dtype=bool)
+    free[0, :] = True  # no bead of CONFIG reaches the top row of tiles (row 0 is at +y)
+    cache = ReliefCache(_pass(), Workspace(), blank=blank, free=free)
+    cache.build_all()
+    assert blank.tiles_built == blank.tiles[1]  # the blank rendered just the copied tiles
+    for col in range(blank.tiles[1]):
+        assert np.shares_memory(blank.tile(0, col), blank._image)
+        np.testing.assert_array_equal(cache.tile(0, col), blank.tile(0, col))
+    # The beads' tile is this scene's own render, not the blank's.
+    side = cache.size_px * cache.mm_per_px
+    row, col = int((cache._y0 - BEAD_Y) / side), int((BEAD_X - cache._x0) / side)
+    assert row > 0
+    own = ReliefCache(_pass(), Workspace())
+    np.testing.assert_array_equal(cache.tile(row, col), own.tile(row, col))
+    assert cache.tile(row, col).max() > blank.tile(row, col).max() + 4.0
+
+
+def test_a_blank_on_another_lattice_is_refused():
+    blank = ReliefCache(_pass(BeadConfiguration.empty()), Workspace(0.0, 200.0, 0.0, 90.4))
+    with pytest.raises(ValueError, match="another lattice"):
+        ReliefCache(_pass(), Workspace(), blank=blank)
+
+
+def test_tile_extent_holds_the_centres_of_the_tiles_pixels():
+    cache = ReliefCache(_pass(), Workspace())
+    n, pitch = cache.size_px, cache.mm_per_px
+    extent = cache.tile_extent(1, 2)
+    # The tile's pass is centred on its extent; its first and last pixels sit on the edges.
+    x = cache._x0 + (2 * n + (n - 1) / 2) * pitch
+    y = cache._y0 - (1 * n + (n - 1) / 2) * pitch
+    assert (extent.x_min + extent.x_max) / 2 == pytest.approx(x)
+    assert (extent.y_min + extent.y_max) / 2 == pytest.approx(y)
+    assert extent.width == pytest.approx((n - 1) * pitch)
+    assert cache.tile_extent(1, 3).x_min == pytest.approx(extent.x_max + pitch)

@@ -9,6 +9,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 from palpate.explore import ConfigurationError, WorkspaceError
 from palpate.explore.episode import Episode, run_episode
+from palpate.explore.errors import RigError
 from palpate.explore.policies import ProposedPolicy, RandomPolicy
 from palpate.explore.settings import Budget, EpisodeSettings
 from palpate.sim import SensorParams, SimRig
@@ -115,6 +116,26 @@ def test_configuration_option_overrides_the_draw(tmp_path):
         assert env.unwrapped.rig.seed == 9 and info["beads"] == 3
     fixed = make(configuration=path)
     assert fixed.reset(seed=1)[1]["beads"] == fixed.reset()[1]["beads"] == 3
+
+
+def test_a_new_seed_on_the_same_plate_keeps_the_sensor_and_presses_like_a_new_rig():
+    plate = {"configuration": BeadConfiguration.from_holes([(2, 3), (2, 4), (7, 30)])}
+    env = make()
+    env.reset(seed=3, options=plate)
+    device = env.unwrapped.rig.device
+    first = env.unwrapped.rig
+    env.reset(seed=4, options=plate)
+    rig = env.unwrapped.rig
+    assert rig.device is device and rig.seed == 4
+    with SimRig(rig.configuration, seed=4, sensor=SENSOR) as own:
+        np.testing.assert_array_equal(rig.press(20.0, 30.0).depth, own.press(20.0, 30.0).depth)
+    with pytest.raises(RigError):
+        first.press(20.0, 30.0)  # the old rig is gone, though its sensor lives on
+    env.reset(seed=4, options={"configuration": BeadConfiguration.from_holes([(1, 1)])})
+    assert env.unwrapped.rig.device is not device
+    env.close()
+    with pytest.raises(RigError):
+        rig.press(20.0, 30.0)
 
 
 def test_reset_options_and_files_are_checked(tmp_path):

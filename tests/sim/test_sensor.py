@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 
 from palpate.explore.perception import observations, perceive
+from palpate.explore.rig import Workspace
 from palpate.sim import BeadConfiguration, SensorParams, SimRig
+from palpate.sim.depth import ReliefCache
 from palpate.sim.geometry import PlateGeometry
-from palpate.sim.sensor import reference_image, valid_mask
+from palpate.sim.sensor import DenseTact, _clear_of, _depth_pass, reference_image, valid_mask
 
 EPS = 1.55
 PLATE = PlateGeometry()
@@ -110,3 +112,32 @@ def test_quantization_option():
     steps = touch.depth / 0.05
     np.testing.assert_allclose(steps, np.round(steps), atol=1e-3)
     assert (np.abs(touch.depth - touch.reference) > EPS).any()
+
+
+def test_clear_of_measures_the_distance_to_the_rectangle():
+    extent = Workspace(0.0, 10.0, 0.0, 10.0)
+    assert _clear_of(extent, np.array([[13.0, 5.0]]), 2.9)
+    assert not _clear_of(extent, np.array([[13.0, 5.0]]), 3.0)  # exactly 3 mm from the edge
+    assert _clear_of(extent, np.array([[13.0, 14.0]]), 4.9)  # 5 mm from the corner
+    assert not _clear_of(extent, np.array([[13.0, 14.0]]), 5.1)
+    assert not _clear_of(extent, np.array([[50.0, 50.0], [5.0, 5.0]]), 0.1)  # one inside
+
+
+def test_shared_blank_tiles_give_the_scene_s_own_relief_bit_for_bit():
+    # Beads in every hole of the plate's outer rows and columns cross many tile edges.
+    rows, cols = PLATE.shape
+    edge = [(r, c) for r in range(rows) for c in range(cols) if r in (0, rows - 1) or c == 7]
+    config = BeadConfiguration.from_holes(edge)
+    device = DenseTact(config, PLATE, SensorParams(), PLATE.workspace())
+    shared = device.depth_pass
+    shared.build_all()
+    own = ReliefCache(_depth_pass(config, PLATE, SensorParams()), shared.workspace)
+    own.build_all()
+    assert 0 < shared._free.sum() < shared.tile_count
+    np.testing.assert_array_equal(shared._image.view(np.uint32), own._image.view(np.uint32))
+    # The comparison can tell: taking every tile from the blank loses the beads.
+    wrong = ReliefCache(own.source, own.workspace, blank=shared._blank, free=np.ones(own.tiles))
+    wrong.build_all()
+    assert not np.array_equal(wrong._image, own._image)
+    other = DenseTact(LONE, PLATE, SensorParams(), PLATE.workspace())
+    assert other.depth_pass._blank is shared._blank  # one bead-free plate for the process
