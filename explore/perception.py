@@ -95,8 +95,8 @@ def deformation(touch: Touch, eps_mm: float = 1.55) -> np.ndarray:
 
     |depth - reference| inside ``valid``; values at or below ``eps_mm`` become 0.
     """
-    # OpenCV's absdiff and to-zero threshold give numpy's floats bit for bit, in a tenth of the
-    # time (both compare in float32: values equal to float32(eps) become 0).
+    # OpenCV's absdiff and to-zero threshold give numpy's floats bit for bit in half the time
+    # (both compare in float32: values equal to float32(eps) become 0).
     delta = cv2.absdiff(touch.depth, touch.reference)
     cv2.threshold(delta, eps_mm, 0.0, cv2.THRESH_TOZERO, dst=delta)
     delta *= touch.valid  # the depth is finite (a `Touch` checks it), so this zeroes exactly
