@@ -5,8 +5,10 @@ presses, 640 x 640 sensor, 0.5 mm metric grid, 64 x 64 deformation); `run_episod
 same policy, rig and seed gives the per-stage times of the same work. "cold" is a new
 configuration's first episode (its relief tiles are rendered as it goes), "warm" a later one on
 the same plate and seed, "new plates" episodes that each draw a new plate, as learning does. A
-reduced setting (160 px sensor, 1 mm metric grid) is timed for contrast. Each row keeps the
-fastest of --repeats runs. Writes benchmarks/results/speed_env.json.
+reduced setting (160 px sensor, 1 mm metric grid) is timed for contrast. The vector rows time
+`make_vec` of 1 and 2 (with each copy's own time in its steps) and, as their baseline, the same
+envs run side by side in separate processes, without a vector env. Each row keeps the fastest of
+--repeats runs. Writes benchmarks/results/speed_env.json.
 
     python benchmarks/speed_env.py [--seed 0] [--repeats 2]
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import platform
 import resource
@@ -149,28 +152,96 @@ def new_plates(kwargs: dict[str, Any], seed: int, episodes: int = 4) -> dict[str
     }
 
 
+class StepTimer(gymnasium.Wrapper):
+    """Puts the wall time of each step inside the sub-environment, s, in ``info["step_s"]``."""
+
+    def step(self, action: Any) -> tuple[Any, ...]:
+        """The wrapped env's step, timed."""
+        start = time.perf_counter()
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        info["step_s"] = time.perf_counter() - start
+        return observation, reward, terminated, truncated, info
+
+
 def vector(kwargs: dict[str, Any], envs: int, seed: int, repeats: int) -> dict[str, Any]:
     """Steps per second (all sub-environments together) of make_vec over whole warm episodes.
 
     Every sub-environment presses c01 (its relief cache warm after the first episode), so the
-    rows compare like with like; ``envs == 1`` is the same code path with one copy.
+    rows compare like with like; ``envs == 1`` is the same code path with one copy. Each copy's
+    own time in its steps, and the sum over steps of the slowest copy's (what lock-step
+    stepping waits for), split the wall time into work, waiting and the pipes.
     """
-    vec = gymnasium.make_vec(ENV_ID, num_envs=envs, vectorization_mode="async", **kwargs)
+    vec = gymnasium.make_vec(
+        ENV_ID, num_envs=envs, vectorization_mode="async", wrappers=[StepTimer], **kwargs
+    )
 
     def episode() -> dict[str, Any]:
         vec.reset(seed=[seed + i for i in range(envs)], options=C01)
         vec.action_space.seed(seed)
         start, steps, done = time.perf_counter(), 0, np.zeros(envs, dtype=bool)
+        times = []
         while not done.all():
-            _, _, terminated, _, _ = vec.step(vec.action_space.sample())
+            _, _, terminated, _, info = vec.step(vec.action_space.sample())
+            times.append(info["step_s"])
             steps += envs
             done |= terminated
-        return {"steps_per_s": steps / (time.perf_counter() - start), "envs": envs}
+        wall, per_step = time.perf_counter() - start, np.array(times)
+        return {
+            "steps_per_s": steps / wall,
+            "envs": envs,
+            "wall_s": wall,
+            "in_steps_s": per_step.sum(axis=0).tolist(),  # each copy's own work
+            "slowest_copy_s": float(per_step.max(axis=1).sum()),  # what lock-step waits for
+        }
 
     episode()  # renders every copy's relief tiles
     row = fastest(episode, repeats)
     vec.close()
     return row
+
+
+def _alone(kwargs: dict[str, Any], seed: int, barrier: Any, queue: Any) -> None:
+    """One env in its own process: a warm episode, then a timed one started with the others."""
+    env = gymnasium.make(ENV_ID, **kwargs)
+
+    def episode() -> tuple[int, float]:
+        env.reset(seed=seed, options=C01)
+        env.action_space.seed(seed)
+        start, steps, done = time.perf_counter(), 0, False
+        while not done:
+            _, _, done, _, _ = env.step(env.action_space.sample())
+            steps += 1
+        return steps, time.perf_counter() - start
+
+    episode()  # renders the relief tiles
+    barrier.wait()
+    queue.put(episode())
+    env.close()
+
+
+def side_by_side(kwargs: dict[str, Any], envs: int, seed: int, repeats: int) -> dict[str, Any]:
+    """Steps per second of ``envs`` independent envs in as many processes at once.
+
+    The same episodes as `vector` (c01, seeds ``seed + i``) without a vector env: no lock-step,
+    no pipes. Two of them against one is what this machine gives two copies at best.
+    """
+    context = multiprocessing.get_context("spawn")
+
+    def run() -> dict[str, Any]:
+        barrier, queue = context.Barrier(envs), context.Queue()
+        workers = [
+            context.Process(target=_alone, args=(kwargs, seed + i, barrier, queue))
+            for i in range(envs)
+        ]
+        for worker in workers:
+            worker.start()
+        results = [queue.get() for _ in workers]
+        for worker in workers:
+            worker.join()
+        steps, walls = sum(s for s, _ in results), [w for _, w in results]
+        return {"steps_per_s": steps / max(walls), "envs": envs, "walls_s": walls}
+
+    return fastest(run, repeats)
 
 
 def main() -> None:
@@ -186,10 +257,15 @@ def main() -> None:
     }
     one = vector(STAGED, 1, args.seed, args.repeats)
     two = vector(STAGED, 2, args.seed, args.repeats)
+    alone = side_by_side(STAGED, 1, args.seed, args.repeats)
+    pair = side_by_side(STAGED, 2, args.seed, args.repeats)
     rows["vector (fast reward, staged refit)"] = {
         "one": one,
         "two": two,
         "two_over_one": two["steps_per_s"] / one["steps_per_s"],
+        "independent_one": alone,
+        "independent_two": pair,
+        "independent_two_over_one": pair["steps_per_s"] / alone["steps_per_s"],
     }
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},

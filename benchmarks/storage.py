@@ -29,6 +29,7 @@ from palpate.assets import asset_path
 from palpate.explore import journal
 from palpate.explore.episode import run_episode
 from palpate.explore.errors import ConfigurationError
+from palpate.explore.files import npz_bytes
 from palpate.explore.journal import RunDirectory
 from palpate.explore.perception import perceive
 from palpate.explore.policies import ProposedPolicy
@@ -159,7 +160,7 @@ def encodings(depth: np.ndarray, reference: np.ndarray) -> dict[str, dict[str, o
     decode_s = time.perf_counter() - start
     kind = json.loads(str(encoded["depth_codec"]))["kind"]
     out[f"stored: {kind} field, second differences, bzip2"] = {
-        "bytes": len(journal._npz_bytes(encoded, zipfile.ZIP_BZIP2)),
+        "bytes": len(npz_bytes(encoded, zipfile.ZIP_BZIP2)),
         "exact": bool(np.array_equal(decoded.view(np.uint32), depth.view(np.uint32))),
         "encode_s": encode_s,
         "decode_s": decode_s,

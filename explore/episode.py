@@ -29,6 +29,7 @@ from palpate.explore.metrics import (
     evaluate_maps,
     height_mse,
 )
+from palpate.explore.null_maps import null_maps
 from palpate.explore.observations import Observations
 from palpate.explore.perception import Perception, perceive
 from palpate.explore.policies import Candidates, Phase, PlanningState, Policy
@@ -402,9 +403,9 @@ class Episode:
         """Metrics of the map the same presses give when none felt anything."""
         assert self.truth is not None
         presses = np.array(self.presses).reshape(-1, 2)
-        null = self.settings.gp.build().fit(presses, np.zeros(len(presses)))
-        mean, var = null.latent_grid(self.grid)
-        probability = probit_average(mean, var)
+        probability, var = null_maps.get(
+            self.settings.gp, presses, self.grid, self.settings.blas_threads
+        )
         empty = np.zeros(self.grid.shape, dtype=np.float32)
         scores = evaluate_maps(probability, var, empty, self.truth, self.groups)
         return {f"null_{name}": value for name, value in scores.items() if name != "groups"}

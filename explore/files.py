@@ -100,16 +100,21 @@ def read_json_file(path: Path) -> Any:
         ) from None
 
 
-def npz_bytes(arrays: Mapping[str, np.ndarray], method: int = zipfile.ZIP_DEFLATED) -> bytes:
+def npz_bytes(
+    arrays: Mapping[str, np.ndarray],
+    method: int = zipfile.ZIP_DEFLATED,
+    level: int | None = None,
+) -> bytes:
     """An ``.npz`` archive of ``arrays`` whose members are compressed with ``method``.
 
-    `numpy.load` reads any method `zipfile` knows. Touches use bzip2: on the encoded depth
-    planes of a 640 x 640 image it packs a touch file 4.5 times (deflate: 3.6 times at level 1,
-    4.0 at level 9), at about 0.1 s more per press than deflate's fastest level
-    (``benchmarks/storage.py``), which the rig's 13 s press cycle does not notice.
+    `numpy.load` reads any method `zipfile` knows, at any ``level`` (None: the method's
+    default). Touches with images use bzip2: on the encoded depth planes of a 640 x 640 image it
+    packs a touch file 4.5 times (deflate: 3.6 times at level 1, 4.0 at level 9), at about 0.1 s
+    more per press than deflate's fastest level (``benchmarks/storage.py``), which the rig's
+    13 s press cycle does not notice.
     """
     buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", compression=method) as archive:
+    with zipfile.ZipFile(buffer, "w", compression=method, compresslevel=level) as archive:
         for name, array in arrays.items():
             with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
                 np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)

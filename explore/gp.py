@@ -384,7 +384,9 @@ class LaplaceGPC:
         post = self._laplace(theta, K=K)
         length, _ = theta
         sqrt_w = post.sqrt_w
-        R = sqrt_w[:, None] * _cho_inverse(post.chol) * sqrt_w[None, :]  # W^1/2 B^-1 W^1/2
+        R = _cho_inverse(post.chol)  # then W^1/2 B^-1 W^1/2, scaled in place
+        R *= sqrt_w[:, None]
+        R *= sqrt_w[None, :]
         KR = K @ R
         pi = _sigma(post.f_hat, post.mean)
         # d log q / d f_hat = -1/2 diag((K^-1 + W)^-1) dW/df, with (K^-1 + W)^-1 = K - K R K.
@@ -538,11 +540,19 @@ def _cho_inverse(chol: np.ndarray) -> np.ndarray:
     inverse, info = lapack.dpotri(chol, lower=1)
     if info != 0:
         raise DataError(f"singular matrix in the marginal-likelihood gradient (potri info {info})")
-    return np.tril(inverse) + np.tril(inverse, -1).T
+    # potri fills the lower triangle and keeps chol's upper one, which potrf's clean left +0.0:
+    # adding the transpose mirrors the lower triangle (x + 0.0 off the diagonal, the same sums
+    # as np.tril(inverse) + np.tril(inverse, -1).T, without the two masks).
+    diagonal = inverse.diagonal() + 0.0
+    full = np.add(inverse, inverse.T, order="C")  # C order, as the GEMMs that use it expect
+    full.flat[:: full.shape[0] + 1] = diagonal
+    return full
 
 
 def _chol_b(K: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
-    B = sqrt_w[:, None] * K * sqrt_w[None, :]
+    # (s_i K_ij) s_j with s = sqrt_w, in Fortran order: potrf then factors it in place, no copy.
+    B = np.multiply(sqrt_w[:, None], K, order="F")
+    B *= sqrt_w[None, :]
     B.flat[:: B.shape[0] + 1] += 1.0
     # LAPACK's potrf as scipy.linalg.cholesky calls it (the same factor), without the wrapper's
     # checks, which cost as much as the factorization at the sizes of an episode.

@@ -239,8 +239,9 @@ class RunDirectory:
                 arrays["reference"] = touch.reference
             if not np.array_equal(touch.valid, self._valid):
                 arrays["valid"] = touch.valid
-        method = zipfile.ZIP_BZIP2 if compact else zipfile.ZIP_DEFLATED
-        fsync_write(self.touch_path(index), npz_bytes(arrays, method))
+        fsync_write(
+            self.touch_path(index), npz_bytes(arrays, *_touch_compression(compact, save_images))
+        )
 
     def _write_reference(self, touch: Touch) -> None:
         self._reference, self._valid = touch.reference, touch.valid
@@ -458,7 +459,9 @@ class RunDirectory:
         several times smaller, read back by `read_arrays`, not by `numpy.load` alone.
         """
         stored = encode_arrays(arrays) if compact else arrays
-        fsync_write(self.path / f"{name}.npz", npz_bytes(stored))
+        # Deflate's fastest level: the map snapshots of a sweep episode in 57 ms, not 135 ms
+        # (level 6), for 6 % more bytes.
+        fsync_write(self.path / f"{name}.npz", npz_bytes(stored, level=1))
 
     def read_arrays(self, name: str) -> dict[str, np.ndarray]:
         """Read a named ``.npz`` written by `write_arrays` (compact or not)."""
@@ -558,3 +561,16 @@ _SUMMARY = "result"
 _WATCH = "watch"
 _DECISIONS = "operator.jsonl"
 _ORIGIN = "origin"
+
+
+def _touch_compression(compact: bool, images: bool) -> tuple[int, int | None]:
+    """The zip method and level of a touch file.
+
+    bzip2 packs a touch with images 4.5 times against deflate's 3.6, at a cost the rig's press
+    cycle hides. Without images the point cloud is the file, and deflate's fastest level writes
+    it in 0.5 ms against bzip2's 1.9 ms (a sweep's every press) for 40 % more bytes. Format 1
+    keeps the deflate it always wrote.
+    """
+    if not compact:
+        return zipfile.ZIP_DEFLATED, None
+    return (zipfile.ZIP_BZIP2, None) if images else (zipfile.ZIP_DEFLATED, 1)

@@ -378,3 +378,23 @@ def test_a_staged_refit_fits_theta_every_k_refits_only():
     assert set(changes) <= {3, 6, 9} and changes
     with pytest.raises(ConfigurationError, match="refit_every"):
         LaplaceGPC(refit_every=0)
+
+
+def test_factor_and_inverse_are_scipys_bit_for_bit():
+    from scipy import linalg
+
+    from palpate.explore.gp import _cho_inverse, _chol_b
+
+    X, y = _data(n=30)
+    gp = LaplaceGPC(THETA, optimize=False).fit(X, y)
+    K = gp._kernel_f(THETA)[1]
+    sqrt_w = gp.posterior.sqrt_w
+    B = sqrt_w[:, None] * K * sqrt_w[None, :] + np.eye(len(y))
+    chol = _chol_b(K, sqrt_w)
+    assert np.array_equal(chol, linalg.cholesky(B, lower=True))
+    inverse = _cho_inverse(chol)
+    # The mirror of potri's lower triangle, as the two masks built it, and B's inverse.
+    lower = linalg.lapack.dpotri(chol, lower=1)[0]
+    assert np.array_equal(inverse, np.tril(lower) + np.tril(lower, -1).T)
+    assert np.array_equal(inverse, inverse.T) and inverse.flags.c_contiguous
+    np.testing.assert_allclose(inverse, np.linalg.inv(B), rtol=1e-9, atol=1e-12)
