@@ -75,7 +75,7 @@ def run_variant(overrides: dict, presses: int) -> dict:
         total.append(time.perf_counter() - start)
         depth.append(touch.meta["depth_pass_s"])
         contact.append(touch.meta["contact_s"])
-        positives += any(o.label for o in observations(touch))
+        positives += bool(observations(touch).labels.any())
     result = {
         "renderer": rig.device.renderer,
         "scene_compile_cold_s": cold_scene,

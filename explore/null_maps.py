@@ -17,7 +17,7 @@ from palpate.explore.rig import Grid
 
 __all__ = ["CAPACITY_BYTES", "NullMaps", "null_maps"]
 
-CAPACITY_BYTES = 64 * 2**20  # 36 maps of the 0.5 mm grid (probability and variance, float64)
+CAPACITY_BYTES = 64 * 2**20  # 38 maps of the 0.5 mm grid (probability and variance, float64)
 _REMEMBERED = 4096  # digests of presses asked for once, to tell the ones that recur
 
 

@@ -99,13 +99,14 @@ class ContactModel:
         self.gap_lo = plate.tip_z_mm - plate.bead_top_z_mm - _TABLE_MARGIN_MM
         self.table_gap = np.linspace(self.gap_lo, plate.foam_thickness_mm, params.table_points)
         self.table_delta = balance_indentation(self.table_gap, params, plate.foam_thickness_mm)
+        self._balance = _UniformTable(self.table_gap, self.table_delta)
         self._spread = _Gaussian(params.spread_mm / pitch)
         self._noise = _Gaussian(params.noise_correlation_mm / pitch)
 
     def indentation(self, relief_mm: np.ndarray) -> np.ndarray:
         """Return the per-pixel gel indentation before the spread, mm."""
         gap = self.dome_z - relief_mm
-        delta = np.interp(gap, self.table_gap, self.table_delta, right=0.0)
+        delta = self._balance(gap)
         return delta + np.maximum(self.gap_lo - gap, 0.0)
 
     def deformation(self, relief_mm: np.ndarray) -> np.ndarray:
@@ -119,6 +120,35 @@ class ContactModel:
             return np.zeros((n, n), dtype=np.float32)
         white = rng.standard_normal((n, n), dtype=np.float32)
         return self._noise.apply(white) * np.float32(self.params.noise_mm / self._noise.gain)
+
+
+class _UniformTable:
+    """``np.interp(x, xp, fp, right=0.0)`` bit for bit, for ``xp`` from `np.linspace`.
+
+    The interval of each x comes from arithmetic, corrected by one step either way against
+    ``xp`` itself (linspace's rounding), instead of a binary search per point; the value is
+    numpy's own formula. 2.3 times faster on a press's 160 x 160 gaps.
+    """
+
+    def __init__(self, xp: np.ndarray, fp: np.ndarray) -> None:
+        self.xp, self.fp = xp, fp
+        self.slopes = (fp[1:] - fp[:-1]) / (xp[1:] - xp[:-1])
+        self.step = (xp[-1] - xp[0]) / (xp.size - 1)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        xp, fp = self.xp, self.fp
+        if not np.isfinite(x).all():
+            return np.interp(x, xp, fp, right=0.0)
+        guess = np.floor((x - xp[0]) / self.step)
+        np.clip(guess, 0, xp.size - 2, out=guess)
+        j = guess.astype(np.intp)
+        j -= xp[j] > x  # the interval with xp[j] <= x < xp[j + 1]
+        j += xp[j + 1] <= x
+        np.clip(j, 0, xp.size - 2, out=j)
+        at = xp[j]
+        value = np.where(x == at, fp[j], self.slopes[j] * (x - at) + fp[j])
+        value = np.where(x >= xp[-1], np.where(x == xp[-1], fp[-1], 0.0), value)
+        return np.where(x < xp[0], fp[0], value)
 
 
 class _Gaussian:

@@ -62,6 +62,28 @@ def test_table_interpolation_is_accurate_and_extrapolates_past_full_density():
     assert below == pytest.approx(model.table_delta[0] + 1.0)
 
 
+@pytest.mark.parametrize("points", [4096, 7, 2])
+def test_the_table_lookup_is_numpys_interp_bit_for_bit(points):
+    from palpate.sim.contact import _UniformTable
+
+    rng = np.random.default_rng(points)
+    xp = np.linspace(-5.498957880828181, 12.7, points)
+    fp = balance_indentation(xp, P, T) if points > 2 else np.array([1.5, -0.25])
+    x = np.concatenate(
+        [
+            rng.uniform(xp[0] - 1.0, xp[-1] + 1.0, 200_000),
+            xp,
+            np.nextafter(xp, np.inf),
+            np.nextafter(xp, -np.inf),
+            [1e6, -1e6, 0.0, -0.0],
+        ]
+    )
+    expected = np.interp(x, xp, fp, right=0.0)
+    assert np.array_equal(_UniformTable(xp, fp)(x).view(np.int64), expected.view(np.int64))
+    odd = np.array([np.nan, np.inf, -np.inf, 1.0])
+    np.testing.assert_array_equal(_UniformTable(xp, fp)(odd), np.interp(odd, xp, fp, right=0.0))
+
+
 def test_dome_height():
     r = np.array([0.0, 8.0, 16.9, 17.0, 30.0])
     z = dome_height_mm(r, 17.0, 0.7)
