@@ -1,0 +1,63 @@
+"""The benchmark scripts still run against the code: each imports, and their cheap parts run.
+
+Two scripts once called functions that had moved (`journal._npz_bytes`, `Observation.label`)
+and failed only when someone ran them; these runs are small enough for every test run.
+"""
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+SCRIPTS = sorted(p.stem for p in BENCHMARKS.glob("*.py"))
+
+
+def _load(name: str, monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.syspath_prepend(str(BENCHMARKS))  # the scripts import `common`, `paper`
+    spec = importlib.util.spec_from_file_location(f"_benchmark_{name}", BENCHMARKS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("name", SCRIPTS)
+def test_every_script_imports(name, monkeypatch):
+    module = _load(name, monkeypatch)
+    assert name == "common" or callable(module.main)
+
+
+def test_storage_encodings_measure_and_the_stored_one_is_exact(monkeypatch):
+    storage = _load("storage", monkeypatch)
+    reference = np.full((64, 64), 20.0, dtype=np.float32)
+    depth = reference.copy()
+    depth[20:40, 20:40] -= np.float32(1.237)
+    rows = storage.encodings(depth, reference)
+    stored = [row for name, row in rows.items() if name.startswith("stored")]
+    assert len(stored) == 1 and stored[0]["exact"] and stored[0]["bytes"] > 0
+    assert all(row["bytes"] > 0 for row in rows.values())
+
+
+def test_speed_sim_times_presses_of_the_default_variant(monkeypatch):
+    speed_sim = _load("speed_sim", monkeypatch)
+    result = speed_sim.run_variant({"renderer": "rangefinder"}, presses=2)
+    assert result["presses"] == 2 and result["renderer"] == "rangefinder"
+    assert result["press"]["median_ms"] > 0 and result["cache_tiles"] > 0
+
+
+def test_speed_hardware_runs_against_the_emulator(tmp_path):
+    out = tmp_path / "hardware.json"
+    args = ["--presses", "2", "--repeats", "1", "--out", str(out)]
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "speed_hardware.py"), *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert json.loads(out.read_text())
