@@ -223,7 +223,7 @@ def side_by_side(kwargs: dict[str, Any], envs: int, seed: int, repeats: int) -> 
     """Steps per second of ``envs`` independent envs in as many processes at once.
 
     The same episodes as `vector` (c01, seeds ``seed + i``) without a vector env: no lock-step,
-    no pipes. Two of them against one is what this machine gives two copies at best.
+    no pipes: what two copies get on this machine without a vector env.
     """
     context = multiprocessing.get_context("spawn")
 

@@ -136,7 +136,7 @@ class _UniformTable:
         self.step = (xp[-1] - xp[0]) / (xp.size - 1)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        xp, fp = self.xp, self.fp
+        xp, fp, x = self.xp, self.fp, np.asarray(x, dtype=float)  # as np.interp takes it
         if not np.isfinite(x).all():
             return np.interp(x, xp, fp, right=0.0)
         guess = np.floor((x - xp[0]) / self.step)
