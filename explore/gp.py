@@ -536,7 +536,10 @@ def _backtrack(
 
 
 def _cho_inverse(chol: np.ndarray) -> np.ndarray:
-    """Inverse of ``chol @ chol.T`` from its lower Cholesky factor (LAPACK potri)."""
+    """Inverse of ``chol @ chol.T`` from its lower Cholesky factor (LAPACK potri).
+
+    ``chol``'s upper triangle must be zero, as `_chol_b` leaves it.
+    """
     inverse, info = lapack.dpotri(chol, lower=1)
     if info != 0:
         raise DataError(f"singular matrix in the marginal-likelihood gradient (potri info {info})")
