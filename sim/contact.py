@@ -97,11 +97,22 @@ class ContactModel:
         r = np.hypot(offsets[None, :], offsets[:, None])
         self.dome_z = dome_height_mm(r, params.dome_radius_mm, plate.tip_z_mm)
         self.gap_lo = plate.tip_z_mm - plate.bead_top_z_mm - _TABLE_MARGIN_MM
-        self.table_gap = np.linspace(self.gap_lo, plate.foam_thickness_mm, params.table_points)
-        self.table_delta = balance_indentation(self.table_gap, params, plate.foam_thickness_mm)
-        self._balance = _UniformTable(self.table_gap, self.table_delta)
+        gaps = np.linspace(self.gap_lo, plate.foam_thickness_mm, params.table_points)
+        self._balance = _UniformTable(
+            gaps, balance_indentation(gaps, params, plate.foam_thickness_mm)
+        )
         self._spread = _Gaussian(params.spread_mm / pitch)
         self._noise = _Gaussian(params.noise_correlation_mm / pitch)
+
+    @property
+    def table_gap(self) -> np.ndarray:
+        """The gaps the balance is tabulated at, mm (increasing, evenly spaced)."""
+        return self._balance.xp
+
+    @property
+    def table_delta(self) -> np.ndarray:
+        """The gel indentation at each ``table_gap``, mm."""
+        return self._balance.fp
 
     def indentation(self, relief_mm: np.ndarray) -> np.ndarray:
         """Return the per-pixel gel indentation before the spread, mm."""
