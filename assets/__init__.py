@@ -1,4 +1,4 @@
-"""Bundled data: bead configurations and rig defaults.
+"""Bundled data: bead configurations, rig defaults and the samples (`palpate sample`).
 
 Installed as the package ``palpate.assets`` so that a wheel carries the same files a checkout has.
 """

@@ -19,6 +19,7 @@ from palpate.cli.export import add_export
 from palpate.cli.options import storage_message
 from palpate.cli.rig import add_rig
 from palpate.cli.run import add_run
+from palpate.cli.sample import add_sample
 from palpate.cli.view import add_view
 from palpate.explore.errors import PalpateError
 
@@ -26,7 +27,16 @@ __all__ = ["build_parser", "main"]
 
 Handler = Callable[[argparse.Namespace], int]
 
-_SUBCOMMANDS = (add_configs, add_run, add_bench, add_report, add_rig, add_view, add_export)
+_SUBCOMMANDS = (
+    add_sample,
+    add_configs,
+    add_run,
+    add_bench,
+    add_report,
+    add_rig,
+    add_view,
+    add_export,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
