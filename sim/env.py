@@ -36,7 +36,8 @@ from palpate.sim.geometry import PlateGeometry
 from palpate.sim.params import SensorParams
 from palpate.sim.plate import BeadConfiguration, generate
 from palpate.sim.rig import SimRig
-from palpate.sim.sensor import DenseTact
+from palpate.sim.sensor import DenseTact, reference_image
+from palpate.sim.window import PictureWindow
 
 __all__ = [
     "DEFORMATION_LIMIT_MM",
@@ -113,8 +114,10 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
     and the episode seed, so ``reset(seed=s, options={"configuration": c})`` presses the same
     rig as ``palpate run c --seed s``. A reset without a seed draws the episode seed from the
     generator. Render modes: ``rgb_array`` (probability | variance | ground truth on the metric
-    grid, +y up, presses marked) and ``depth_array`` (the latest deformation, full size,
-    float32 mm).
+    grid, +y up, presses marked), ``human`` (the same picture in a window, redrawn at every
+    reset and step, at most ``metadata["render_fps"]`` a second; needs the ``human`` extra,
+    pygame) and ``depth_array`` (the sensor's depth image, full size, float32 mm: the gel at
+    rest before the first press, then the latest press's).
 
     Args:
         budget: Presses per phase (a `Budget` or a mapping of its fields); the paper's 8 + 16 +
@@ -132,15 +135,16 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         mask: Ground-truth mask of the reward, ``"clusters"`` (headline) or ``"beads"``.
         travel_cost_per_mm: Reward subtracted per mm of travel between presses (>= 0).
         deformation_px: Side of the deformation observation, px (at most the sensor's image).
-        render_mode: ``"rgb_array"``, ``"depth_array"`` or None.
+        render_mode: ``"rgb_array"``, ``"human"``, ``"depth_array"`` or None.
         reward_grid: ``"metric"`` (the 0.5 mm grid, every metric each step) or ``"candidates"``
             (the 2.5 mm candidate grid, the cross-entropy only: many times faster).
 
     Raises:
-        ConfigurationError: A parameter is invalid (the message names it).
+        ConfigurationError: A parameter is invalid (the message names it), or
+            ``render_mode="human"`` without pygame (the message names the extra).
     """
 
-    metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 2}  # noqa: RUF012
+    metadata = {"render_modes": ["rgb_array", "human", "depth_array"], "render_fps": 2}  # noqa: RUF012
 
     def __init__(
         self,
@@ -179,6 +183,10 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
                 key="render_mode",
             )
         self.render_mode = render_mode
+        # Checked here, not at the first step: a missing extra is a construction error.
+        self._window = (
+            PictureWindow(ENV_ID, self.metadata["render_fps"]) if render_mode == "human" else None
+        )
         self.configuration = (
             None if configuration is None else _load_configuration(configuration, self.plate)
         )
@@ -196,6 +204,7 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         self._episode_seed: int | None = None
         self._ce = math.log(2.0)
         self._deformation = np.zeros((self.sensor.image_px,) * 2, dtype=np.float32)
+        self._depth = self._rest_depth()
         self._position = np.zeros(2)
 
     def _observation_space(self) -> spaces.Dict:
@@ -287,6 +296,7 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         metrics = self._measure()
         self._ce = metrics[f"ce_{self.mask}"]
         self._deformation = np.zeros((self.sensor.image_px,) * 2, dtype=np.float32)
+        self._depth = self._rest_depth()
         self._position = np.zeros(2)
         info = {
             "seed": episode_seed,
@@ -295,7 +305,9 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             "next_phase": self._next_phase(),
             "metrics": metrics,
         }
-        return self._observation(), info
+        observation = self._observation()
+        self._show()
+        return observation, info
 
     def step(self, action: np.ndarray) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Press where ``action`` points, absorb the touch, and score the new map.
@@ -328,6 +340,7 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         reward = (self._ce - ce) - self.travel_cost_per_mm * step.leg_mm
         self._ce = ce
         self._deformation = deformation(step.touch, eps_mm=0.0)
+        self._depth = step.touch.depth
         self._position = unit.copy()
         info = {
             "phase": step.record.phase,
@@ -337,7 +350,9 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             "clusters": len(step.perception.clusters),
             "metrics": metrics,
         }
-        return self._observation(), float(reward), episode.state is None, False, info
+        observation = self._observation()
+        self._show()
+        return observation, float(reward), episode.state is None, False, info
 
     def render(self) -> np.ndarray | None:
         """The picture of ``render_mode``: an (H, W, 3) uint8 RGB image, or (H, W) float32 mm.
@@ -345,19 +360,28 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         ``rgb_array`` shows probability | variance | ground truth (the reward's mask) on the
         metric grid with +y up (viridis, inferno and viridis; variance relative to the current
         fit's prior variance), presses as rings coloured by phase on the first two, titled with
-        the press count and phase, a colour bar under each map; ``depth_array`` the
-        latest deformation at the sensor's full size.
+        the press count and phase, a colour bar under each map; ``human`` draws the same
+        picture in the window (reset and step already do) and returns None; ``depth_array``
+        is the sensor's depth image at its full size, mm behind the plane of the dome's tip:
+        the undeformed gel (the sensor's reference) before the first press, then the latest
+        press's (its deformation is the observation's ``deformation``).
         """
         if self.render_mode is None:
             return None
         episode = self.episode
         if self.render_mode == "depth_array":
-            return self._deformation.copy()
+            return self._depth.copy()
         with self.blas_limit():
-            return maps_picture(episode, self.mask)
+            picture = maps_picture(episode, self.mask)
+        if self._window is not None:
+            self._window.show(picture)
+            return None
+        return picture
 
     def close(self) -> None:
-        """Free the simulator; a closed environment can be reset again."""
+        """Free the simulator and close the window; a closed environment can be reset again."""
+        if self._window is not None:
+            self._window.close()
         if self._rig is not None:
             self._rig.close()  # the rig only borrows the sensor: it is closed next
         self._close_device()
@@ -414,6 +438,15 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             device=self._device,
         )
         return self._rig
+
+    def _show(self) -> None:
+        """Redraw the window (``human`` mode), as Gymnasium's envs do at each reset and step."""
+        if self._window is not None:
+            self.render()
+
+    def _rest_depth(self) -> np.ndarray:
+        """What the sensor shows pressing nothing: its reference image (writable copy)."""
+        return np.array(reference_image(self.sensor), dtype=np.float32)
 
     def _close_device(self) -> None:
         if self._device is not None:

@@ -1,5 +1,6 @@
 """The optional extras stay optional: Rerun only in explore/views/live.py, h5py and pyarrow only in
-explore/runs/export.py, each imported inside a function, so the method core never loads them."""
+explore/runs/export.py, pygame only in sim/window.py, each imported inside a function, so the
+method core never loads them."""
 
 import ast
 import subprocess
@@ -11,6 +12,7 @@ OPTIONAL = {
     "rerun": "palpate.explore.views.live",
     "h5py": "palpate.explore.runs.export",
     "pyarrow": "palpate.explore.runs.export",
+    "pygame": "palpate.sim.window",
 }
 
 
@@ -39,8 +41,8 @@ def test_running_an_episode_loads_no_optional_library():
     probe = (
         "import sys\n"
         "import palpate.cli, palpate.explore.episode\n"
-        "import palpate.explore.views.live, palpate.explore.runs.export\n"
-        "print(sorted({'rerun', 'h5py', 'pyarrow'} & set(sys.modules)))\n"
+        "import palpate.explore.views.live, palpate.explore.runs.export, palpate.sim.env\n"
+        "print(sorted({'rerun', 'h5py', 'pyarrow', 'pygame'} & set(sys.modules)))\n"
     )
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]", done.stdout + done.stderr

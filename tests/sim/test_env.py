@@ -341,10 +341,29 @@ def test_render_modes():
     np.testing.assert_array_equal(bead, np.flipud(mask))  # +y up: the beads sit at the bottom
     assert bead[ny - 1 - 7, 10] and not bead[0, 10]
     touch = SimRig(configuration, seed=0, sensor=SENSOR).press(9.75, 6.95)
-    expected = np.where(touch.valid, np.abs(touch.depth - touch.reference), 0.0)
     depth = pictures["depth_array"]
     assert depth.dtype == np.float32 and depth.shape == (128, 128)
-    np.testing.assert_array_equal(depth, expected)
+    np.testing.assert_array_equal(depth, touch.depth)
+
+
+def test_depth_array_shows_the_gel_at_rest_before_the_first_press():
+    env = make(render_mode="depth_array", configuration=BeadConfiguration.from_holes([(0, 0)]))
+    env.reset(seed=0)
+    rest = env.render()
+    # The undeformed dome, R - sqrt(R^2 - r^2) from its tip, R = 17 mm beyond its rim.
+    n, mm_per_px, radius = SENSOR.image_px, SENSOR.mm_per_px, SENSOR.dome_radius_mm
+    centre = (np.arange(n) - (n - 1) / 2) * mm_per_px
+    r = np.minimum(np.hypot(*np.meshgrid(centre, centre)), radius)
+    np.testing.assert_allclose(rest, radius - np.sqrt(radius**2 - r**2), atol=2e-3)
+    assert rest.min() < 0.01 and rest.max() == pytest.approx(radius)
+    obs, *_ = env.step(env.unwrapped.action_for(9.75, 6.95))  # a press on the bead
+    pressed = env.render()
+    gel = np.where(np.hypot(*np.meshgrid(centre, centre)) <= radius, np.abs(pressed - rest), 0.0)
+    blocks = gel.reshape(32, 4, 32, 4).mean(axis=(1, 3))  # the observation's area average
+    np.testing.assert_allclose(obs["deformation"], blocks, rtol=1e-5, atol=1e-6)
+    assert obs["deformation"].max() > 1.0  # the bead shows in the depth, against the rest
+    env.reset(seed=1)
+    np.testing.assert_array_equal(env.render(), rest)  # a new episode starts at rest again
 
 
 def test_make_takes_mappings_and_checks_parameters():
@@ -371,7 +390,7 @@ def test_make_takes_mappings_and_checks_parameters():
     for kwargs in bad:
         with pytest.raises(ConfigurationError):
             gymnasium.make(ENV_ID, **kwargs)
-    for mode in ("human", "ansi"):  # (gymnasium.make would wrap rgb_array for "human")
+    for mode in ("ansi", "rgb"):
         with pytest.raises(ConfigurationError, match="render_mode"):
             EmbeddedBeadsEnv(render_mode=mode)
 
