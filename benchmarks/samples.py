@@ -28,9 +28,11 @@ from pathlib import Path
 import cv2
 
 from palpate.assets import asset_path
+from palpate.cli.options import EpisodeRequest
 from palpate.explore.episode import run_episode
 from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.settings import Budget, EpisodeSettings
+from palpate.explore.runs.journal import RunDirectory
 from palpate.sim import BeadConfiguration, SimRig
 from palpate.sim.params import SensorParams
 from palpate.sim.photo import read_photo
@@ -51,13 +53,18 @@ def make_run(run_dir: Path, configuration: BeadConfiguration) -> int:
     if run_dir.exists():
         shutil.rmtree(run_dir)
     spec = PolicySpec("proposed")
+    settings = spec.settings(SETTINGS)
+    # What `palpate run` notes before it starts: the plate's name goes into tables and figures.
+    request = EpisodeRequest(SEED, BUDGET, settings, spec)
+    origin = {"configuration": CONFIGURATION, "plate": configuration.to_text(), "order": 0}
+    RunDirectory(run_dir).write_origin(origin | {"request": request.to_json()})
     with SimRig(configuration, seed=SEED, sensor=SENSOR) as rig:
         result = run_episode(
             rig,
             spec.build(),
             seed=SEED,
             budget=BUDGET,
-            settings=spec.settings(SETTINGS),
+            settings=settings,
             run_dir=run_dir,
         )
     return len(result.steps)
