@@ -2,7 +2,7 @@
 
 Maps in workspace mm, the presses so far marked by phase (and explained in a legend), each
 exploration snapshot named by its phase and scored against the map of its presses had they felt
-nothing; variance on a log colour scale shared by every row.
+nothing, each topography snapshot by its height MSE; variance on a log colour scale.
 """
 
 from __future__ import annotations
@@ -154,28 +154,51 @@ def draw_maps(example: EpisodeResult, label: str) -> Any:
 
 
 def draw_topography(example: EpisodeResult, label: str) -> Any:
-    """Fig. 8 as a `Figure`: the fused height map after +16, +32, +64, +128 mapping samples."""
+    """Fig. 8 as a `Figure`: the fused height map after exploration and +16, +32, +64, +128.
+
+    As the paper's: one row per snapshot (and the episode's last press when the budget ends
+    between them), then the truth, heights in mm on one scale. Each row marks the presses so far
+    by phase and gives its height MSE against the truth (the metric of Fig. 7).
+    """
     counts = example.phase_counts()
     explored = counts["prior"] + counts["exploration"]
-    snaps = _snapshots(example, [explored + k for k in MAPPING_MARKS])
+    wanted = [explored + k for k in (0, *MAPPING_MARKS)]
+    if len(example.steps) > explored and len(example.steps) not in wanted:
+        wanted.append(len(example.steps))
+    snaps = _snapshots(example, wanted)
     rows = max(len(snaps) + (1 if example.truth is not None else 0), 1)
-    figure = new_figure(7.5, 1.75 * rows + 0.9)
+    figure = new_figure(7.5, 1.75 * rows + 1.2)
     axes = figure.subplots(rows, 1, sharex=True, sharey=True, squeeze=False)
     image = None
     style = {"cmap": _HEIGHT, "vmin": 0, "vmax": _HEIGHT_MAX_MM}
     for row, snap in enumerate(snaps):
-        title = f"height, +{snap.presses - explored} mapping samples"
+        mapped = snap.presses - explored
+        name = f"+{mapped} mapping samples" if mapped else "after exploration"
+        mse = _mse(example, snap.presses)
+        title = f"height, {name} ({snap.presses} presses)" + (f"; {mse}" if mse else "")
         image = _show(axes[row, 0], snap.height, example, title, **style)
+        _presses(axes[row, 0], example, snap.presses)
     if example.truth is not None:
         image = _show(axes[-1, 0], example.truth.height, example, "truth: bead height", **style)
     _label_axes(axes)
     if image is not None:
         figure.colorbar(image, ax=axes[:, 0], shrink=0.6, label="height above the plate (mm)")
-    if not snaps:
-        axes[0, 0].set_title("no mapping samples in this episode", fontsize="small", loc="left")
+    if snaps:
+        _press_legend(figure)
+    else:
+        axes[0, 0].set_title(
+            "no map after exploration in this episode", fontsize="small", loc="left"
+        )
     budget = "+".join(str(n) for n in counts.values())
     figure.suptitle(f"{label} (budget {budget}): topography", fontsize="medium")
     return figure
+
+
+def _mse(example: EpisodeResult, presses: int) -> str:
+    """``MSE 0.71 mm²``: the height map's error against the truth after ``presses``."""
+    metrics = example.steps[presses - 1].metrics if 0 < presses <= len(example.steps) else None
+    value = (metrics or {}).get("mse_height", np.nan)
+    return f"MSE {value:.3f} mm$^2$" if np.isfinite(value) else ""
 
 
 def figure_maps(example: EpisodeResult, path: Path, label: str | None = None) -> Path:

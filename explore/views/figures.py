@@ -7,6 +7,7 @@ exploration marked and a warning where a policy's map is no better than the no-i
 
 from __future__ import annotations
 
+import re
 import textwrap
 from pathlib import Path
 from typing import Any
@@ -15,7 +16,7 @@ import numpy as np
 
 from palpate.explore.method.settings import EXPLORATION_MARKS
 from palpate.explore.runs.results import EpisodeResult
-from palpate.explore.sweeps.summaries import SweepResult
+from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 from palpate.explore.views.figure_maps import figure_maps, figure_topography
 from palpate.explore.views.plotting import (
     FORMATS,
@@ -242,7 +243,9 @@ def write_figures(
     """Write every figure into ``directory`` as ``fmt`` (png, pdf or svg).
 
     The curves come from ``result``; each example episode (policy -> result) adds its maps and
-    its topography, titled with its configuration and seed.
+    its topography, titled and named with its configuration and seed
+    (``fig6_maps_proposed_c01_s0.png``, ``fig8_topography_proposed_c01_s0.png``): figures of
+    two sweeps, or of two runs, then lie side by side without one replacing the other.
     """
     directory = Path(directory)
     paths = [
@@ -251,17 +254,29 @@ def write_figures(
         figure_mse(result, directory / f"fig7_mse.{fmt}"),
     ]
     for policy, example in examples.items():
-        label = _example_label(result, policy, example)
-        paths.append(figure_maps(example, directory / f"fig6_maps_{policy}.{fmt}", label))
-        paths.append(
-            figure_topography(example, directory / f"fig8_topography_{policy}.{fmt}", label)
-        )
+        summary = _example_summary(result, policy, example)
+        configuration = summary.configuration if summary else None
+        label = f"{policy} on {configuration}" if configuration else policy
+        label = f"{label}, seed {example.seed}"
+        stem = _file_part(f"{policy}_{configuration}" if configuration else policy)
+        stem = f"{stem}_s{example.seed}"
+        paths.append(figure_maps(example, directory / f"fig6_maps_{stem}.{fmt}", label))
+        paths.append(figure_topography(example, directory / f"fig8_topography_{stem}.{fmt}", label))
     return paths
 
 
-def _example_label(result: SweepResult, policy: str, example: EpisodeResult) -> str:
-    """``proposed on c01, seed 0``: the example episode a map figure shows."""
-    for summary in result.summaries:
-        if summary.policy == policy and summary.seed == example.seed:
-            return f"{policy} on {summary.configuration}, seed {summary.seed}"
-    return f"{policy}, seed {example.seed}"
+def _example_summary(
+    result: SweepResult, policy: str, example: EpisodeResult
+) -> EpisodeSummary | None:
+    """The summary of the example episode: its policy and seed, the first configuration first.
+
+    `explore.sweeps.reading.example_results` takes a sweep's first configuration.
+    """
+    same = [s for s in result.summaries if s.policy == policy and s.seed == example.seed]
+    first = result.summaries[0].configuration if result.summaries else None
+    return next((s for s in same if s.configuration == first), same[0] if same else None)
+
+
+def _file_part(text: str) -> str:
+    """``text`` fit for a file name: any run of other characters than ``[A-Za-z0-9._-]`` is -."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", text).strip("-") or "run"

@@ -118,7 +118,7 @@ def test_bench_then_report_give_the_same_table(tmp_path, capsys):
     assert status == 0, err
     assert "4 episodes" in out and "Cross-entropy, clusters mask" in out
     assert (sweep / "figures" / "fig5a_cross_entropy.png").is_file()
-    assert (sweep / "figures" / "fig8_topography_random.png").is_file()
+    assert (sweep / "figures" / "fig8_topography_random_c01_s0.png").is_file()  # the example
     table = out[out.index("4 episodes over") : out.index("stage")]
     status, again, _ = _run(capsys, "report", str(sweep), "--no-figures")
     assert status == 0 and table in again

@@ -50,10 +50,10 @@ def test_every_figure_is_written_as_a_png(sweep, tmp_path):
             "fig5a_cross_entropy.png",
             "fig5b_uncertainty.png",
             "fig7_mse.png",
-            "fig6_maps_proposed.png",
-            "fig6_maps_random.png",
-            "fig8_topography_proposed.png",
-            "fig8_topography_random.png",
+            "fig6_maps_proposed_a_s0.png",
+            "fig6_maps_random_a_s0.png",
+            "fig8_topography_proposed_a_s0.png",
+            "fig8_topography_random_a_s0.png",
         ]
     )
     for path in paths:
@@ -134,6 +134,46 @@ def test_maps_are_in_mm_with_the_presses_explained_and_the_variance_on_a_log_sca
     assert isinstance(axes[1].images[0].norm, LogNorm)
     topography = draw_topography(_example(sweep), "proposed on a, seed 0")
     assert topography.axes[0].get_ylabel() == "y (mm)"
+
+
+def test_topography_marks_the_presses_and_gives_each_maps_mse_as_the_paper_does(sweep):
+    example = _example(sweep)  # budget 8+8+16: after exploration (16 presses), +16 (32)
+    figure = draw_topography(example, "proposed on a, seed 0")
+    maps = [a for a in figure.axes if a.images and a.get_title(loc="left").startswith("height")]
+    titles = [a.get_title(loc="left") for a in maps]
+    mse = {n: example.steps[n - 1].metrics["mse_height"] for n in (16, 32)}
+    assert titles == [
+        f"height, after exploration (16 presses); MSE {mse[16]:.3f} mm$^2$",
+        f"height, +16 mapping samples (32 presses); MSE {mse[32]:.3f} mm$^2$",
+    ]
+    for axes, presses in zip(maps, (16, 32), strict=True):
+        marked = np.concatenate([line.get_xydata() for line in axes.lines])
+        pressed = np.array([[s.x, s.y] for s in example.steps[:presses]])
+        assert sorted(map(tuple, marked)) == sorted(map(tuple, pressed))  # every press so far
+        mapping = [line for line in axes.lines if line.get_marker() == "s"]
+        assert len(mapping) == (presses > 16)  # mapping presses only once mapping started
+    legend = [t.get_text() for legend in figure.legends for t in legend.get_texts()]
+    assert legend == ["prior press", "exploration press", "mapping press"]
+    truth = [a for a in figure.axes if a.get_title(loc="left") == "truth: bead height"]
+    assert len(truth) == 1 and not truth[0].lines  # the truth has no presses on it
+
+
+def test_topography_ends_at_the_last_press_between_marks(sweep):
+    example = _example(sweep)
+    short = dataclasses.replace(example, steps=example.steps[:28])
+    end = dataclasses.replace(example.snapshots[32], presses=28)
+    short.snapshots[28] = end  # as an 8+8+12 episode keeps its last press's maps
+    titles = [a.get_title(loc="left") for a in draw_topography(short, "x").axes]
+    assert any(t.startswith("height, +12 mapping samples (28 presses)") for t in titles)
+
+
+def test_map_figures_are_named_by_policy_configuration_and_seed(sweep, tmp_path):
+    from palpate.explore.views.figures import _file_part
+
+    examples = {"proposed": _example(sweep)}
+    names = {p.name for p in write_figures(sweep, examples, tmp_path)}
+    assert {"fig6_maps_proposed_a_s0.png", "fig8_topography_proposed_a_s0.png"} <= names
+    assert _file_part("proposed_the plate of x/y") == "proposed_the-plate-of-x-y"
 
 
 def _shifted(result, by):
