@@ -26,8 +26,8 @@ def add_sample(sub: argparse._SubParsersAction) -> None:
         "sample",
         help="copy a small recorded run and a plate photo into a folder, with commands to try",
         description="Copy the sample data palpate ships (a 12-press run of the paper's method on "
-        "the bundled plate c01, depth images kept, and a photo of that plate with its tags) into "
-        "DIR, and print the commands that use them.",
+        "the bundled plate c01, depth images kept, and a synthetic photo of that plate with its "
+        "tags) into DIR, and print the commands that use them.",
     )
     sample.add_argument("--out", default="sample", metavar="DIR", help="where (default ./sample)")
     sample.set_defaults(handler=_sample)
@@ -83,7 +83,9 @@ def _sample(args: argparse.Namespace) -> int:
     out = Path(args.out)
     run, photo = copy_sample(out)
     presses = RunDirectory.open(run).touch_count()
-    print(f"sample: a {presses}-press run of c01 -> {run}; a photo of c01 -> {photo}; try:")
+    print(f"sample: a {presses}-press run of c01 -> {run}")
+    print(f"sample: a synthetic photo of c01 with its tags -> {photo}")
+    print("try:")
     for command, note in zip(next_commands(run, photo), _NOTES, strict=True):
         print(f"  # {note.replace('RUN', str(run))}")
         print(f"  {command}")
