@@ -247,7 +247,7 @@ class Touch:
     @property
     def shape(self) -> tuple[int, int]:
         """Image shape ``(H, W)``."""
-        return self.depth.shape  # type: ignore[return-value]
+        return self.depth.shape
 
     def pixels_to_workspace(self, v: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Map image coordinates (row v, column u; sub-pixel allowed) to workspace (x, y) mm.

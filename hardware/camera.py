@@ -188,6 +188,11 @@ class LatestFrame:
                 self._cond.wait(remaining)
 
 
+def _open_capture(device: int | str) -> cv2.VideoCapture:
+    """OpenCV's capture of a device index or path (its stubs overload the two separately)."""
+    return cv2.VideoCapture(device)
+
+
 class OpenCVCamera:
     """A camera through OpenCV's ``VideoCapture``, read continuously by a daemon thread.
 
@@ -207,7 +212,7 @@ class OpenCVCamera:
         device: int | str,
         settings: CameraSettings,
         *,
-        capture_factory: Callable[[int | str], Any] = cv2.VideoCapture,
+        capture_factory: Callable[[int | str], Any] = _open_capture,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.device = device
@@ -226,7 +231,7 @@ class OpenCVCamera:
 
     def _configure(self) -> None:
         s, cap = self.settings, self._capture
-        cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*s.fourcc))
+        cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter.fourcc(*s.fourcc))
         cap.set(cv2.CAP_PROP_FRAME_WIDTH, s.width_px)
         cap.set(cv2.CAP_PROP_FRAME_HEIGHT, s.height_px)
         cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)

@@ -27,7 +27,8 @@ def plate_mesh(plate: PlateGeometry, segments: int = 32) -> trimesh.Trimesh:
         raise ConfigurationError(
             f"segments must be a multiple of 4, at least 8, got {segments}", key="segments"
         )
-    vertices, faces = [], []
+    vertices: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
     for row in range(plate.rows):
         for col in range(plate.cols):
             cell_vertices, cell_faces = _cell(plate, row, col, segments)

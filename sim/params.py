@@ -108,7 +108,12 @@ class SensorParams:
         self._check_ranges()
 
     def _check_ranges(self) -> None:
-        positive = ("mm_per_px", "dome_radius_mm", "foam_modulus_mpa", "foam_densification_mpa")
+        positive: tuple[str, ...] = (
+            "mm_per_px",
+            "dome_radius_mm",
+            "foam_modulus_mpa",
+            "foam_densification_mpa",
+        )
         positive += ("mount_scale",)
         positive += ("gel_modulus_mpa", "gel_thickness_mm", "foam_plateau_kpa")
         for name in positive:
@@ -183,8 +188,11 @@ def _check_int(name: str, value: object) -> None:
 
 
 def _check_float(name: str, value: object, signed: bool = False) -> None:
-    ok = isinstance(value, int | float) and not isinstance(value, bool)
-    if not (ok and math.isfinite(value) and (signed or value >= 0)):  # type: ignore[arg-type]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        ok = False
+    else:
+        ok = math.isfinite(value) and (signed or value >= 0)
+    if not ok:
         kind = "a finite" if signed else "a non-negative"
         raise ConfigurationError(f"{name} must be {kind} number, got {value!r}", key=name)
 

@@ -160,7 +160,7 @@ def _camera(layout: TagLayout, c: PhotoConditions, rng: np.random.Generator) -> 
 
 def _expose(photo: np.ndarray, c: PhotoConditions, rng: np.random.Generator) -> np.ndarray:
     """Blur, uneven light, noise and JPEG, in that order (lens, scene, sensor, file)."""
-    image = photo.astype(np.float32)
+    image: np.ndarray = photo.astype(np.float32)
     if c.blur_px > 0:
         image = cv2.GaussianBlur(image, (0, 0), c.blur_px)
     height, width = image.shape[:2]
@@ -179,5 +179,8 @@ def _expose(photo: np.ndarray, c: PhotoConditions, rng: np.random.Generator) -> 
     photo = np.clip(image, 0, 255).astype(np.uint8)
     if c.jpeg_quality:
         _, data = cv2.imencode(".jpg", photo, [cv2.IMWRITE_JPEG_QUALITY, c.jpeg_quality])
-        photo = cv2.imdecode(data, cv2.IMREAD_COLOR)
+        decoded = cv2.imdecode(data, cv2.IMREAD_COLOR)
+        if decoded is None:  # OpenCV's own JPEG, decoded at once: only a broken OpenCV fails
+            raise RuntimeError("OpenCV could not decode the JPEG it had just encoded")
+        photo = np.asarray(decoded)
     return photo

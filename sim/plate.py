@@ -105,7 +105,7 @@ class BeadConfiguration:
     @property
     def shape(self) -> tuple[int, int]:
         """``(rows, cols)`` of the hole array."""
-        return self.occupied.shape  # type: ignore[return-value]
+        return self.occupied.shape
 
     @property
     def count(self) -> int:

@@ -128,7 +128,10 @@ def scene_assets(plate: PlateGeometry) -> dict[str, bytes]:
 @functools.lru_cache(maxsize=4)
 def _plate_stl(plate: PlateGeometry) -> bytes:
     # The mesh depends only on the plate; building it takes a few tenths of a second.
-    return plate_mesh(plate).export(file_type="stl")
+    data = plate_mesh(plate).export(file_type="stl")
+    if not isinstance(data, bytes):  # trimesh types every format's export together
+        raise TypeError(f"trimesh exported the plate's STL as {type(data).__name__}")
+    return data
 
 
 def load_scene(
@@ -171,6 +174,11 @@ def _visual(root: ET.Element, sensor: SensorParams) -> None:
     ET.SubElement(visual, "quality", shadowsize="4096")
 
 
+def _element(parent: ET.Element, tag: str, /, **attributes: str) -> ET.Element:
+    """``ET.SubElement`` for attributes splatted from dicts (a splat could fill ``attrib``)."""
+    return ET.SubElement(parent, tag, attributes)
+
+
 def _relief(
     world: ET.Element, configuration: BeadConfiguration, plate: PlateGeometry, sensor: SensorParams
 ) -> None:
@@ -178,7 +186,7 @@ def _relief(
     static = {"group": str(RELIEF_GROUP), "contype": "0", "conaffinity": "0"}
     # The bed reaches past the plate by the sensor's field, so every depth ray hits something.
     margin = sensor.field_mm
-    ET.SubElement(
+    _element(
         world,
         "geom",
         name="bed",
@@ -188,13 +196,13 @@ def _relief(
         rgba=_COLOURS["bed"],
         **static,
     )
-    ET.SubElement(
+    _element(
         world, "geom", name="plate", type="mesh", mesh="plate", rgba=_COLOURS["plate"], **static
     )
     for (row, col), (x, y) in zip(
         configuration.holes(), configuration.centres_mm(plate), strict=True
     ):
-        ET.SubElement(
+        _element(
             world,
             "geom",
             name=f"bead_r{row}_c{col}",
@@ -228,7 +236,7 @@ def _gantry(world: ET.Element, plate: PlateGeometry, sensor: SensorParams) -> No
     visual = {"group": str(GANTRY_GROUP), "contype": "0", "conaffinity": "0"}
     bridge_z = _BRIDGE_Z_MM - park.z
     bridge = _slide_body(world, "gantry_x", JOINTS[0], (1, 0, 0), _mm(park.x, 0, park.z))
-    ET.SubElement(
+    _element(
         bridge,
         "geom",
         name="bridge",
@@ -239,7 +247,7 @@ def _gantry(world: ET.Element, plate: PlateGeometry, sensor: SensorParams) -> No
         **visual,
     )
     carriage = _slide_body(bridge, "gantry_y", JOINTS[1], (0, 1, 0), _mm(0, park.y, 0))
-    ET.SubElement(
+    _element(
         carriage,
         "geom",
         name="carriage",
@@ -257,7 +265,7 @@ def _sensor(body: ET.Element, sensor: SensorParams) -> None:
     radius = sensor.dome_radius_mm
     visual = {"group": str(SENSOR_GROUP), "contype": "0", "conaffinity": "0"}
     # A full sphere whose upper half hides inside the housing looks like the gel dome.
-    ET.SubElement(
+    _element(
         body,
         "geom",
         name="dome",
@@ -267,7 +275,7 @@ def _sensor(body: ET.Element, sensor: SensorParams) -> None:
         rgba=_COLOURS["gel"],
         **visual,
     )
-    ET.SubElement(
+    _element(
         body,
         "geom",
         name="housing",
@@ -277,7 +285,7 @@ def _sensor(body: ET.Element, sensor: SensorParams) -> None:
         rgba=_COLOURS["housing"],
         **visual,
     )
-    ET.SubElement(
+    _element(
         body,
         "geom",
         name="spindle",

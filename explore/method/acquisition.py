@@ -8,6 +8,7 @@ closest to the ideal corner.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -187,7 +188,10 @@ def _normalize(values: np.ndarray) -> np.ndarray:
 class SelectionRule(Protocol):
     """Picks one candidate from its two objectives (both minimized)."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """The rule's name in results and tables."""
+        ...
 
     def select(self, objectives: np.ndarray) -> int:
         """Return the index of the chosen row of ``objectives`` (m, 2)."""
@@ -268,7 +272,11 @@ def selection_rule(spec: str) -> SelectionRule:
             return WeightedSum(float(arg) if arg else 0.5)
         except ValueError:
             raise ConfigurationError(f"weighted rule takes a number, got {spec!r}") from None
-    rules = {"pareto": ClosestToIdeal, "objective": ObjectiveOnly, "discrepancy": DiscrepancyOnly}
+    rules: dict[str, Callable[[], SelectionRule]] = {
+        "pareto": ClosestToIdeal,
+        "objective": ObjectiveOnly,
+        "discrepancy": DiscrepancyOnly,
+    }
     if name not in rules or arg:
         raise ConfigurationError(
             f"unknown selection rule {spec!r}; use pareto, weighted[:W], objective or discrepancy"

@@ -196,7 +196,9 @@ class Coverage:
 
     def near_found(self) -> np.ndarray:
         """``(k,)`` sites next to a found one (a new object there would join a known group)."""
-        return self.neighbours[:, self.found].any(axis=1) if self.found.any() else self.found.copy()
+        if not self.found.any():
+            return self.found.copy()
+        return np.asarray(self.neighbours[:, self.found].any(axis=1))
 
     def frontier(self) -> np.ndarray:
         """``(k,)`` open sites next to a found one: a found group's unresolved boundary."""

@@ -611,7 +611,7 @@ def _check_theta(theta: tuple[float, float]) -> tuple[float, float]:
     values = tuple(float(v) for v in theta)
     if len(values) != 2 or not all(math.isfinite(v) and v > 0 for v in values):
         raise ConfigurationError(f"theta must be (length_mm, amplitude) > 0, got {theta!r}")
-    return values  # type: ignore[return-value]
+    return values[0], values[1]
 
 
 def _check_bounds(

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 from scipy import ndimage
@@ -291,7 +292,11 @@ class RigTimeModel:
     start_drop_mm: float = 0.0
 
     def __post_init__(self) -> None:
-        positive = ("travel_feed_mm_min", "press_feed_mm_min", "retract_feed_mm_min")
+        positive: tuple[str, ...] = (
+            "travel_feed_mm_min",
+            "press_feed_mm_min",
+            "retract_feed_mm_min",
+        )
         positive += ("xy_accel_mm_s2", "z_accel_mm_s2", "xy_rate_mm_min", "z_rate_mm_min")
         for name in positive:
             value = getattr(self, name)
@@ -308,6 +313,10 @@ class RigTimeModel:
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigurationError(f"{name} must be non-negative, got {value!r}")
 
+    @overload
+    def press_time_s(self, travel_mm: float) -> float: ...
+    @overload
+    def press_time_s(self, travel_mm: np.ndarray) -> np.ndarray: ...
     def press_time_s(self, travel_mm: float | np.ndarray) -> float | np.ndarray:
         """Time of one press cycle after a travel move of ``travel_mm`` (or of each), s."""
         retract = self.retract_feed_mm_min or self.press_feed_mm_min

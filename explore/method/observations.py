@@ -76,7 +76,8 @@ class Observations:
             return NotImplemented
         return bool(np.array_equal(self.xy, other.xy) and np.array_equal(self.labels, other.labels))
 
-    __hash__ = None  # type: ignore[assignment] - equal by value, and mutable-looking arrays
+    # Equal by value over arrays, so unhashable (object's __hash__ is typed as a method).
+    __hash__ = None  # type: ignore[assignment]
 
     def __len__(self) -> int:
         return int(self.labels.size)

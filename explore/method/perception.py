@@ -109,9 +109,9 @@ def perceive(touch: Touch, params: PerceptionParams | None = None) -> Perception
     delta = deformation(touch, params.eps_mm)
     clusters = tuple(_clusters(touch, delta, params.min_area_mm2))
     if clusters:
-        points = Observations([(c.x, c.y) for c in clusters], np.ones(len(clusters)))
+        points = Observations(np.array([(c.x, c.y) for c in clusters]), np.ones(len(clusters)))
     else:
-        points = Observations([(touch.x, touch.y)], [0])
+        points = Observations(np.array([(touch.x, touch.y)]), np.array([0]))
     return Perception(delta, clusters, points, _cloud(touch, delta, clusters))
 
 
@@ -121,7 +121,8 @@ def observations(touch: Touch, eps_mm: float = 1.55, min_area_mm2: float = 4.0) 
 
 
 def _clusters(touch: Touch, delta: np.ndarray, min_area_mm2: float) -> list[Cluster]:
-    mask = cv2.compare(delta, 0.0, cv2.CMP_GT)  # 255 where delta > 0, else 0
+    # 255 where delta > 0, else 0. cv2's stubs omit the scalar second operand it accepts.
+    mask = cv2.compare(delta, 0.0, cv2.CMP_GT)  # type: ignore[call-overload]
     if not cv2.countNonZero(mask):
         return []
     edges = cv2.Canny(mask, _CANNY_LOW, _CANNY_HIGH)

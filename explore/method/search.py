@@ -161,7 +161,7 @@ class SearchMapPolicy:
         if eligible.size == 0:
             return self._straddle(state, k)
         order = np.lexsort((plan.tiebreak[eligible], -score[eligible]))[:k]
-        return [tuple(map(float, plan.options[eligible[i]])) for i in order]
+        return [(float(x), float(y)) for x, y in plan.options[eligible[order]]]
 
     # ------------------------------------------------------------------ the parts
 
@@ -208,9 +208,9 @@ class SearchMapPolicy:
         support = self.support_pitches * coverage.pitch_mm
         due = np.flatnonzero(coverage.lone(support) & ~plan.confirm_tried)
         if due.size:
-            site = int(due[-1])
-            plan.confirm_tried[site] |= commit
-            return self._beside(state, coverage.sites[site], 0)
+            lone = int(due[-1])
+            plan.confirm_tried[lone] |= commit
+            return self._beside(state, coverage.sites[lone], 0)
         for site in np.flatnonzero(coverage.refuted & (plan.disputes < self.dispute_presses)):
             # The classifier holds the false point, and its p can peak beyond it (away from the
             # press that refuted it): press where the map near it is highest.

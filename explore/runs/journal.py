@@ -17,7 +17,7 @@ import re
 import time
 import uuid
 import zipfile
-from collections.abc import Container, Mapping
+from collections.abc import Container, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -244,15 +244,21 @@ class RunDirectory:
                 arrays.update(encode_depth(touch.depth, touch.reference))
             else:
                 arrays["depth"] = touch.depth
-            if self._reference is None:
-                self._write_reference(touch)
-            if not np.array_equal(touch.reference, self._reference):
+            reference, valid = self._run_images(touch)
+            if not np.array_equal(touch.reference, reference):
                 arrays["reference"] = touch.reference
-            if not np.array_equal(touch.valid, self._valid):
+            if not np.array_equal(touch.valid, valid):
                 arrays["valid"] = touch.valid
         data = npz_bytes(arrays, *_touch_compression(compact, save_images))
         fsync_write(self.touch_path(index), data)
         self._digests[index] = _digest(data)  # its step record carries it: no read back
+
+    def _run_images(self, touch: Touch) -> tuple[np.ndarray, np.ndarray]:
+        """The run's reference image and valid mask; the first press with images writes them."""
+        if self._reference is None or self._valid is None:
+            self._write_reference(touch)
+            return touch.reference, touch.valid
+        return self._reference, self._valid
 
     def _write_reference(self, touch: Touch) -> None:
         self._reference, self._valid = touch.reference, touch.valid
@@ -336,7 +342,7 @@ class RunDirectory:
         Only each file's position is read (a raster of a thousand presses opens in a moment);
         a press that turns out damaged later raises `TruncatedRecordError` when it is read.
         """
-        found = []
+        found: list[tuple[float, float]] = []
         while self.touch_path(len(found)).is_file():
             path = self.touch_path(len(found))
             try:
@@ -409,7 +415,7 @@ class RunDirectory:
         """The SHA-256 of press ``index``'s file (hex, its first 16 characters)."""
         return _digest(self.touch_path(index).read_bytes())
 
-    def consistent_steps(self, records: list[Mapping[str, Any]]) -> tuple[int, str]:
+    def consistent_steps(self, records: Sequence[Mapping[str, Any]]) -> tuple[int, str]:
         """How many leading ``records`` belong to this run's presses, and why the next does not.
 
         A record belongs when its index is its line's and its touch file exists; a record that
@@ -455,7 +461,7 @@ class RunDirectory:
         damaged_line, reason = lines.first_damage or (None, "")
         return StepsLog(lines.before_damage(), damaged_line, reason)
 
-    def rewrite_steps(self, records: list[Mapping[str, Any]]) -> None:
+    def rewrite_steps(self, records: Sequence[Mapping[str, Any]]) -> None:
         """Replace ``steps.jsonl`` by ``records``, keeping the old file beside it if it differed."""
         new = b"".join(to_json(r).encode() + b"\n" for r in records)
         if self.steps_path.is_file():

@@ -180,7 +180,7 @@ def _comparable(config: Mapping[str, Any]) -> dict[str, Any]:
     A run recorded before a setting existed ran with that setting's default, and a policy
     recorded before methods were named is the paper's method or baseline.
     """
-    out = {k: config.get(k) for k in CHECKED_KEYS}
+    out: dict[str, Any] = {k: config.get(k) for k in CHECKED_KEYS}
     try:
         out["budget"] = Budget.from_json(out["budget"]).to_json()
         out["settings"] = EpisodeSettings.from_json(out["settings"]).to_json()

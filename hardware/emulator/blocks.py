@@ -65,6 +65,13 @@ class BlockMachine:
     _gcode: GcodeInterpreter
     _eeprom: Eeprom
     _report: StatusReport
+    # Supplied by `FakeGrbl` and its `SerialLine` (annotations only: nothing here shadows them).
+    time_scale: float
+    _clock: Callable[[], float]
+    emit: Callable[[str], None]
+    _feed_hold: Callable[[float], None]
+    _raise_alarm: Callable[[int], None]
+    _answered: Callable[[], None]
 
     def _answer_later(
         self,
@@ -98,11 +105,13 @@ class BlockMachine:
         if effects.dwell_s is not None:
             return self._dwell(effects.dwell_s)
         if effects.store is not None:
-            return self._store_coordinates(*effects.store)
+            self._store_coordinates(*effects.store)
+            return None
         status = self._queue(effects.moves, effects.beyond_travel)
         if status != 0 or effects.flow is None:
             return status
-        return self._program_flow(effects.flow)
+        self._program_flow(effects.flow)
+        return None
 
     def _planner_room(self) -> bool:
         return self._motion.queued() < self.planner_blocks - 1

@@ -155,9 +155,9 @@ class GcodeInterpreter:
             set(commands) - {DISTANCE, UNITS, NON_MODAL} or commands.get(NON_MODAL, 53) != 53
         ):
             raise GcodeError(16)
-        units = commands.get(UNITS, p.units)
+        units = int(commands.get(UNITS, p.units))
         scale = MM_PER_INCH if units == 20 else 1.0
-        feed_mode = 94 if jog else commands.get(FEED_MODE, p.feed_mode)
+        feed_mode = 94 if jog else int(commands.get(FEED_MODE, p.feed_mode))
         feed = self._block_feed(words, jog, scale, feed_mode)
         non_modal = commands.get(NON_MODAL)
         if non_modal == 4 and "P" not in words.values:
@@ -168,7 +168,7 @@ class GcodeInterpreter:
         _check_non_modal(words, non_modal, motion, axes)
         _check_motion(words, motion, axes, feed)
         _check_unused_words(words, jog, non_modal)
-        distance = commands.get(DISTANCE, p.distance)
+        distance = int(commands.get(DISTANCE, p.distance))
         offset = self._eeprom.coords[COORD_NAMES[coord]]
         target = self._target(axes, distance, non_modal, offset)
         return _Block(

@@ -116,6 +116,8 @@ def _apply_option(key: str, values: list[str], options: dict, faults: dict) -> N
 class Serial(SerialBase):
     """A serial port whose other end is an emulated GRBL board (`board`)."""
 
+    is_open: bool  # SerialBase's; pyserial ships no types
+
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self.board: FakeGrbl | None = None
         super().__init__(*args, **kwargs)

@@ -269,11 +269,11 @@ class SystemCommands:
         number = read_number(line, 2)
         if number is None:
             return 2
-        index, end = number
-        if line[end : end + 1] != "=" or int(index) not in (0, 1):
+        slot, end = number
+        if line[end : end + 1] != "=" or int(slot) not in (0, 1):
             return 3
         parse_words(line[end + 1 :])
-        self._eeprom.startup[int(index)] = line[end + 1 :]
+        self._eeprom.startup[int(slot)] = line[end + 1 :]
         return 0
 
     def _store_setting(self, line: str) -> int:

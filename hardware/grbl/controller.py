@@ -362,15 +362,16 @@ class GrblController:
                 seq, garbled = router.status_seq, router.ignored_lines
             self.realtime(STATUS)
             asks += 1
-            with router.lock:
-                router.wait(
-                    lambda seq=seq, garbled=garbled: (
-                        router.status_seq != seq
-                        or router.ignored_lines != garbled
-                        or (alarms_seen is not None and router.alarm_count > alarms_seen)
-                    ),
-                    max(min(self.status_ask_s, deadline - self._clock()), 0.0),
+
+            def answered(seq: int = seq, garbled: int = garbled) -> bool:
+                return (
+                    router.status_seq != seq
+                    or router.ignored_lines != garbled
+                    or (alarms_seen is not None and router.alarm_count > alarms_seen)
                 )
+
+            with router.lock:
+                router.wait(answered, max(min(self.status_ask_s, deadline - self._clock()), 0.0))
                 if alarms_seen is not None and router.alarm_count > alarms_seen:
                     raise GrblAlarm(router.last_alarm or 0, "before GRBL's status report")
                 if router.status_seq != seq:

@@ -31,7 +31,7 @@ from palpate.explore.sweeps.experiment import (
     run_directories,
     run_sweep,
 )
-from palpate.explore.views.live import open_viewer
+from palpate.explore.views.live import Viewer, open_viewer
 from palpate.explore.views.report import checkpoint_table, summary_table, time_table
 
 __all__ = ["add_bench", "add_figure_options", "add_report"]
@@ -210,7 +210,7 @@ class _Feedback:
     def __init__(self, args: argparse.Namespace, plan: SweepPlan, engine: str) -> None:
         self.args, self.plan, self.engine = args, plan, engine
         self.bar: Any = None
-        self.viewer = None
+        self.viewer: Viewer | None = None
 
     def start(self, start: SweepStart) -> None:
         """Print the header once the sweep directory and the engine are checked."""

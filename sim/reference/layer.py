@@ -146,12 +146,12 @@ def assemble_box_mesh(
     """
     nx, ny, nz = xs.size, ys.size, zs.size
     dx, dy, dz = np.diff(xs), np.diff(ys), np.diff(zs)
-    i, j, k = np.meshgrid(np.arange(nx - 1), np.arange(ny - 1), np.arange(nz - 1), indexing="ij")
-    i, j, k = i.ravel(), j.ravel(), k.ravel()
+    grid = np.meshgrid(np.arange(nx - 1), np.arange(ny - 1), np.arange(nz - 1), indexing="ij")
+    i, j, k = (axis.ravel() for axis in grid)
     sizes = np.round(np.column_stack([dx[i], dy[j], dz[k]]), 9)
     unique, which = np.unique(sizes, axis=0, return_inverse=True)
     local, corners = zip(
-        *(_box_stiffness(*box, modulus_mpa, poisson) for box in unique), strict=True
+        *(_box_stiffness(a, b, c, modulus_mpa, poisson) for a, b, c in unique), strict=True
     )
     corners = corners[0]  # the same corner order for every box
     nodes = (i[:, None] + corners[None, :, 0]) + nx * (
