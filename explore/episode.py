@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -37,6 +38,7 @@ from palpate.explore.method.policies import Candidates, Phase, PlanningState, Po
 from palpate.explore.method.settings import Budget, EpisodeSettings, default_snapshots
 from palpate.explore.method.topography import HeightMap
 from palpate.explore.rig import Grid, GroundTruth, ObjectRegion, Rig, Touch, Workspace
+from palpate.explore.runs.journal import RunDirectory
 from palpate.explore.runs.recorder import RunRecorder, require_run_dir
 from palpate.explore.runs.results import EpisodeResult, MapSnapshot, StepRecord, write_result
 from palpate.explore.seeding import check_seed, policy_generator
@@ -502,7 +504,7 @@ def run_episode(
     budget: Budget | None = None,
     settings: EpisodeSettings | None = None,
     ground_truth: GroundTruth | None = None,
-    run_dir: str | Path | None = None,
+    run_dir: str | os.PathLike[str] | RunDirectory | None = None,
     on_step: OnStep | None = None,
     resume: bool = False,
     observers: Sequence[Observer] = (),
@@ -520,7 +522,8 @@ def run_episode(
             (`settings_for`).
         ground_truth: Truth on the metric grid for metrics; by default the rig's, if it has one.
         run_dir: Directory to record the run in (created; must not hold another run unless
-            ``resume``).
+            ``resume``): a path, or the `RunDirectory` the caller opened and also handed to
+            observers and policies that use it (`MapSnapshots`, `SteeredPolicy`).
         on_step: Called after every press with its record (progress bars, live plots).
         resume: Continue the run recorded in ``run_dir``: its presses are replayed from disk
             (nothing is pressed again), the rig is told where the run stopped (`Rig.resume`),
@@ -551,7 +554,8 @@ def run_episode(
     recorder = None
     if run_dir is not None:
         config = _run_config(rig, policy, seed, budget, settings, truth is not None)
-        recorder = RunRecorder.open(run_dir, config, resume, settings.save_images, repress)
+        run = run_dir if isinstance(run_dir, RunDirectory) else RunDirectory(run_dir)
+        recorder = RunRecorder.open(run, config, resume, settings.save_images, repress)
         recorder.begin(rig, truth, resume)
     episode = Episode(
         rig.workspace, budget, settings, truth, recorder, rig.object_region(), observers

@@ -160,32 +160,52 @@ class RunDirectory:
 
     @classmethod
     def create(cls, path: str | os.PathLike[str], config: Mapping[str, Any]) -> RunDirectory:
-        """Start a new run directory; refuses one that already holds a run."""
-        run = cls(path)
-        if (run.path / _CONFIG).exists():
+        """Start a new run directory; refuses one that already holds a run (see `start`)."""
+        return cls(path).start(config)
+
+    @classmethod
+    def open(cls, path: str | os.PathLike[str]) -> RunDirectory:
+        """Open an existing run directory and read its ``run.json`` (see `load`)."""
+        return cls(path).load()
+
+    def start(self, config: Mapping[str, Any]) -> RunDirectory:
+        """Start a new run here: ``run.json`` (``config`` and the format), ``touches/``, steps.
+
+        Returns:
+            This directory, for chaining.
+
+        Raises:
+            ConfigurationError: The directory already holds a run.
+        """
+        if (self.path / _CONFIG).exists():
             raise ConfigurationError(
-                f"{run.path} already holds a run; resume it or choose another directory"
+                f"{self.path} already holds a run; resume it or choose another directory"
             )
-        run.config = {
+        self.config = {
             "format": RUN_FORMAT,
             "version": RUN_FORMAT_VERSION,
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "run_id": uuid.uuid4().hex,  # what ties each step record to this run
             **config,
         }
-        with storage(run.path):
-            run.touches_dir.mkdir(parents=True, exist_ok=True)
-            run.steps_path.touch()
-        fsync_write(run.path / _CONFIG, to_json(run.config, indent=2).encode() + b"\n")
-        return run
+        with storage(self.path):
+            self.touches_dir.mkdir(parents=True, exist_ok=True)
+            self.steps_path.touch()
+        fsync_write(self.path / _CONFIG, to_json(self.config, indent=2).encode() + b"\n")
+        return self
 
-    @classmethod
-    def open(cls, path: str | os.PathLike[str]) -> RunDirectory:
-        """Open an existing run directory and read its ``run.json``."""
-        run = cls(path)
-        config_path = run.path / _CONFIG
+    def load(self) -> RunDirectory:
+        """Read the run recorded here (``run.json``, the reference images).
+
+        Returns:
+            This directory, for chaining.
+
+        Raises:
+            DataError: The directory holds no palpate run, or one of an unreadable version.
+        """
+        config_path = self.path / _CONFIG
         if not config_path.is_file():
-            raise DataError(f"{run.path} is not a run directory (no run.json)")
+            raise DataError(f"{self.path} is not a run directory (no run.json)")
         config = read_json_file(config_path)
         if not isinstance(config, dict) or config.get("format") != RUN_FORMAT:
             raise DataError(f"{config_path} is not a palpate run (format {RUN_FORMAT!r})")
@@ -194,12 +214,12 @@ class RunDirectory:
                 f"{config_path} has format version {config.get('version')!r}; "
                 f"this palpate reads versions {', '.join(map(str, READABLE_VERSIONS))}"
             )
-        run.config = config
-        reference = run.path / "reference.npz"
+        self.config = config
+        reference = self.path / "reference.npz"
         if reference.is_file():
             arrays = decode_arrays(load_npz(reference))
-            run._reference, run._valid = arrays.get("reference"), arrays.get("valid")
-        return run
+            self._reference, self._valid = arrays.get("reference"), arrays.get("valid")
+        return self
 
     def remove_temporaries(self) -> int:
         """Remove the temporary files of writes a kill cut short; how many there were.

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -76,7 +77,7 @@ class RunRecorder:
     @classmethod
     def open(
         cls,
-        run_dir: str | Path,
+        run: RunDirectory,
         config: Mapping[str, Any],
         resume: bool,
         save_images: bool,
@@ -85,7 +86,7 @@ class RunRecorder:
         """Create the run directory, or reopen it to resume (checking it belongs to ``config``).
 
         Args:
-            run_dir: The run directory.
+            run: The run directory (opened by the caller, shared with the episode's observers).
             config: What the episode runs with (``run.json``).
             resume: Reopen the run recorded there.
             save_images: Store each press's depth image.
@@ -96,8 +97,8 @@ class RunRecorder:
             ResumeGap: A press in the middle is missing or damaged and ``repress`` is not set.
         """
         if not resume:
-            return cls(RunDirectory.create(run_dir, config), [], 0, save_images)
-        run = RunDirectory.open(run_dir)
+            return cls(run.start(config), [], 0, save_images)
+        run.load()
         check_compatible(_comparable(run.config), _comparable(config), "run")
         run.remove_temporaries()
         stored_identity = run.config.get("rig", {}).get("identity")
@@ -196,7 +197,7 @@ def _comparable(config: Mapping[str, Any]) -> dict[str, Any]:
 _LEGACY_METHODS = {"ProposedPolicy": "proposed", "RandomPolicy": "random"}
 
 
-def require_run_dir(run_dir: str | Path | None, resume: bool) -> None:
+def require_run_dir(run_dir: str | os.PathLike[str] | RunDirectory | None, resume: bool) -> None:
     """Refuse ``resume`` without a run directory."""
     if resume and run_dir is None:
         raise ConfigurationError("resume needs the run directory to resume")

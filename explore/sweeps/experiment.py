@@ -205,7 +205,7 @@ def run_one(
 ) -> EpisodeSummary:
     """Run (or resume) one episode into ``run_dir`` and summarize it; the task every engine runs."""
     run = RunDirectory(run_dir)
-    resume = RunDirectory.holds_run(run_dir)
+    resume = RunDirectory.holds_run(run.path)
     if not resume:
         run.write_origin({"identity": spec.identity()})
     started = time.perf_counter()
@@ -216,7 +216,7 @@ def run_one(
             seed=spec.seed,
             budget=spec.budget,
             settings=spec.settings,
-            run_dir=run_dir,
+            run_dir=run,
             on_step=on_step,
             resume=resume,
         )

@@ -11,7 +11,6 @@ import logging
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -171,7 +170,8 @@ class SteeredPolicy(PolicyWrapper):
     Args:
         policy: The policy.
         operator: Who decides; None replays recorded decisions only.
-        run_dir: The run directory the decisions are recorded in (and replayed from).
+        run: The run directory the decisions are recorded in (and replayed from): the one the
+            episode records in.
         top: Candidates offered per press.
         on_proposal: Also shown each proposal's state and candidates (a live view).
     """
@@ -180,13 +180,13 @@ class SteeredPolicy(PolicyWrapper):
         self,
         policy: Policy,
         operator: Operator | None,
-        run_dir: str | Path,
+        run: RunDirectory,
         top: int = 5,
         on_proposal: Callable[[PlanningState, Sequence[tuple[float, float]]], None] | None = None,
     ) -> None:
         super().__init__(policy)
         self.operator, self.top = operator, max(1, int(top))
-        self.run = RunDirectory(run_dir)
+        self.run = run
         self.on_proposal = on_proposal
         self._recorded: dict[int, dict[str, Any]] = {}
         self._pressed = 0

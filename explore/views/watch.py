@@ -49,17 +49,18 @@ class MapSnapshots:
     """Writes the maps as PNG into the run directory every ``every`` presses and at the last.
 
     Args:
-        run_dir: The run directory (its ``run.json`` need not exist yet).
+        run: The run directory (its ``run.json`` need not exist yet), the one the episode
+            records in.
         every: Presses between snapshots (at least 1).
 
     Raises:
         ConfigurationError: ``every`` is below 1.
     """
 
-    def __init__(self, run_dir: str, every: int) -> None:
+    def __init__(self, run: RunDirectory, every: int) -> None:
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ConfigurationError(f"map snapshots need every >= 1 presses, got {every!r}")
-        self.run = RunDirectory(run_dir)
+        self.run = run
         self.every = every
         self.written = 0
 

@@ -343,18 +343,19 @@ def _episode(
 ) -> tuple[EpisodeResult, float]:
     steps.rig = rig
     watch = Watch(args, "palpate rig")
+    run = RunDirectory(run_dir)  # one handle for the recorder, the snapshots and the operator
     try:
         started = time.perf_counter()
         result = run_episode(
             rig,
-            watch.policy(request.policy.build(), "rig", run_dir),
+            watch.policy(request.policy.build(), "rig", run),
             seed=request.seed,
             budget=request.budget,
             settings=request.settings,
-            run_dir=run_dir,
+            run_dir=run,
             on_step=steps.progress,
             resume=bool(args.resume),
-            observers=watch.observers("rig", run_dir, request.settings),
+            observers=watch.observers("rig", run, request.settings),
             repress=args.repress,
         )
         return result, time.perf_counter() - started

@@ -250,16 +250,17 @@ def _episode(
 
     progress = Progress(request.budget.total, name)
     started = time.perf_counter()
-    observers = watch.observers(name, run_dir, request.settings)
+    run = RunDirectory(run_dir)  # one handle for the recorder, the snapshots and the operator
+    observers = watch.observers(name, run, request.settings)
     try:
         with SimRig(configuration, seed=request.seed) as rig:
             result = run_episode(
                 rig,
-                watch.policy(request.policy.build(), name, run_dir),
+                watch.policy(request.policy.build(), name, run),
                 seed=request.seed,
                 budget=request.budget,
                 settings=request.settings,
-                run_dir=run_dir,
+                run_dir=run,
                 on_step=progress,
                 resume=request.resume,
                 observers=observers,

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from palpate.explore.episode import Observer
 from palpate.explore.errors import ConfigurationError, DataError
@@ -72,7 +71,7 @@ class Watch:
         self.viewer: Viewer | None = open_viewer(getattr(args, "view", None), name)
         self._views: dict[str, LiveView] = {}
 
-    def observers(self, label: str, run_dir: Path, settings: EpisodeSettings) -> list[Observer]:
+    def observers(self, label: str, run: RunDirectory, settings: EpisodeSettings) -> list[Observer]:
         """The observers of one episode: its live view and its map snapshots."""
         found: list[Observer] = []
         if self.viewer is not None:
@@ -80,22 +79,22 @@ class Watch:
             self._views[label] = view
             found.append(view)
         if self.snapshot_every:
-            found.append(MapSnapshots(str(run_dir), self.snapshot_every))
+            found.append(MapSnapshots(run, self.snapshot_every))
         return found
 
-    def policy(self, policy: Policy, label: str, run_dir: Path) -> Policy:
+    def policy(self, policy: Policy, label: str, run: RunDirectory) -> Policy:
         """The policy to run: steered at the terminal with ``--ask``.
 
-        A run an operator steered replays the decisions recorded in ``run_dir`` (with or without
+        A run an operator steered replays the decisions recorded in ``run`` (with or without
         ``--ask``); otherwise ``policy`` itself.
         """
-        recorded = RunDirectory.holds_run(run_dir) and RunDirectory(run_dir).has_decisions()
+        recorded = RunDirectory.holds_run(run.path) and run.has_decisions()
         if not (self.ask or recorded):
             return policy
         view = self._views.get(label)
         on_proposal = None if view is None else view.proposal
         operator = TerminalOperator() if self.ask else None
-        return SteeredPolicy(policy, operator, run_dir, on_proposal=on_proposal)
+        return SteeredPolicy(policy, operator, run, on_proposal=on_proposal)
 
     def close(self) -> None:
         """Close the viewer (an .rrd file is complete after this)."""

@@ -12,6 +12,7 @@ from palpate.explore.method.policies import (
     RandomPolicy,
     RanksCandidates,
 )
+from palpate.explore.runs.journal import RunDirectory
 from palpate.explore.views.operator import SteeredPolicy
 from tests.explore.method.test_policies import WS, _state
 
@@ -46,6 +47,6 @@ def test_a_wrapper_of_a_policy_that_does_not_rank_offers_no_ranking():
 def test_named_methods_and_steered_policies_are_wrappers(tmp_path):
     named = PolicySpec("proposed-lse").build()
     assert isinstance(named, PolicyWrapper) and named.describe()["method"] == "proposed-lse"
-    steered = SteeredPolicy(named, None, tmp_path / "run")
+    steered = SteeredPolicy(named, None, RunDirectory(tmp_path / "run"))
     assert steered.unwrapped is named.policy and steered.describe() == named.describe()
     assert steered.name == named.name

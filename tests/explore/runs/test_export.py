@@ -25,7 +25,7 @@ parquet = pytest.importorskip("pyarrow.parquet", reason="exports need the [expor
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     path = tmp_path_factory.mktemp("export") / "run"
-    policy = SteeredPolicy(ProposedPolicy(), ScriptedOperator(["100,30"]), path)
+    policy = SteeredPolicy(ProposedPolicy(), ScriptedOperator(["100,30"]), RunDirectory(path))
     run_episode(
         DiscRig(cluster_centres(), noise_mm=0.2),
         policy,

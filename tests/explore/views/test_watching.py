@@ -56,14 +56,16 @@ def test_observers_see_every_step_after_it_is_absorbed_and_change_nothing(tmp_pa
 
 
 def test_map_snapshots_every_n_presses_and_at_the_last(tmp_path):
-    _run(tmp_path / "run", observers=[MapSnapshots(str(tmp_path / "run"), 3)])
-    names = [p.name for p in RunDirectory(tmp_path / "run").pictures()]
+    run = RunDirectory(tmp_path / "run")  # one handle for the episode and its snapshots
+    _run(run, observers=[MapSnapshots(run, 3)])
+    assert run.config["run_id"] == json.loads((tmp_path / "run" / "run.json").read_text())["run_id"]
+    names = [p.name for p in run.pictures()]
     assert names == ["maps_00003.png", "maps_00006.png", "maps_00008.png"]
     latest = (tmp_path / "run" / "watch" / "latest.png").read_bytes()
     assert latest == (tmp_path / "run" / "watch" / "maps_00008.png").read_bytes()
     assert latest.startswith(b"\x89PNG")
     with pytest.raises(ConfigurationError, match="every >= 1"):
-        MapSnapshots(str(tmp_path), 0)
+        MapSnapshots(RunDirectory(tmp_path), 0)
 
 
 def test_replay_shows_the_run_as_it_happened(tmp_path):
@@ -82,7 +84,9 @@ def test_replay_shows_the_run_as_it_happened(tmp_path):
 
 def _steered(run_dir, answers, policy=None):
     operator = ScriptedOperator(answers)
-    return SteeredPolicy(policy or ProposedPolicy(), operator, run_dir, top=3), operator
+    return SteeredPolicy(
+        policy or ProposedPolicy(), operator, RunDirectory(run_dir), top=3
+    ), operator
 
 
 def test_an_operator_steers_and_every_decision_is_recorded(tmp_path):
@@ -129,7 +133,7 @@ def test_a_stopped_run_resumes_with_the_operators_presses_replayed(tmp_path):
     np.testing.assert_array_equal(again.presses, resumed.presses)
     np.testing.assert_array_equal(again.final.probability, resumed.final.probability)
     # Without an operator, a steered run still replays its recorded decisions.
-    replay = SteeredPolicy(ProposedPolicy(), None, run_dir)
+    replay = SteeredPolicy(ProposedPolicy(), None, RunDirectory(run_dir))
     shutil.rmtree(run_dir / "watch", ignore_errors=True)
     (run_dir / "result.json").unlink()
     _run(run_dir, replay, resume=True)
