@@ -77,8 +77,7 @@ def gcode_after(rig: CncRig, start: int) -> list[str]:
 
 
 def test_press_cycle_on_the_wire(calibration):
-    rig = make_rig(calibration, truth=Beads([(100.0, 40.0)]))
-    try:
+    with make_rig(calibration, truth=Beads([(100.0, 40.0)])) as rig:
         assert isinstance(rig, Rig)
         assert rig.position == pytest.approx((349.0, 199.0, 74.0))  # homed, above safe z
         start = len(board(rig._grbl).lines)
@@ -103,25 +102,19 @@ def test_press_cycle_on_the_wire(calibration):
         rig.press(150.0, 40.0)  # from safe z: travel, press, retract
         assert gcode_after(rig, start)[0] == "G53 G1 X-200.000 Y-160.000 Z-50.000 F2400.0"
         assert rig.presses == 2
-    finally:
-        rig.close()
 
 
 def test_press_outside_the_workspace_moves_nothing(calibration):
-    rig = make_rig(calibration)
-    try:
+    with make_rig(calibration) as rig:
         before = len(board(rig._grbl).lines)
         for x, y in [(-0.5, 10.0), (10.0, 91.0), (np.nan, 1.0), (1.0, np.inf)]:
             with pytest.raises(WorkspaceError):
                 rig.press(x, y)
         assert len(board(rig._grbl).lines) == before
-    finally:
-        rig.close()
 
 
 def test_alarm_in_the_middle_of_a_press_stops_and_asks_for_homing(calibration):
-    rig = make_rig(calibration)
-    try:
+    with make_rig(calibration) as rig:
         rig.press(100.0, 40.0)
         inject(rig, 2, alarm_at=0, alarm_code=1)  # travel (1), press (2): halfway down
         with pytest.raises(PositionLost, match="ALARM:1") as error:
@@ -134,13 +127,12 @@ def test_alarm_in_the_middle_of_a_press_stops_and_asks_for_homing(calibration):
             rig.press(130.0, 40.0)
         assert len(board(rig._grbl).lines) == sent  # nothing more is sent to the machine
         assert rig._grbl.status().state == "Alarm"
-    finally:
-        rig.close()
 
 
 def test_soft_limit_alarm_keeps_position_unlocks_and_retracts(calibration):
-    rig = make_rig(calibration, "fake://?speed=0&homed=1&set=20:0")  # soft limits off at start
-    try:
+    with make_rig(
+        calibration, "fake://?speed=0&homed=1&set=20:0"
+    ) as rig:  # soft limits off at start
         rig.press(100.0, 40.0)
         fake = board(rig._grbl)
         fake.settings[20], fake.settings[130] = 1, 200.0  # behind the rig's back
@@ -151,13 +143,10 @@ def test_soft_limit_alarm_keeps_position_unlocks_and_retracts(calibration):
         assert rig._grbl.status().state == "Idle"  # unlocked after the reset
         fake.settings[130] = 400.0
         assert rig.press(0.0, 40.0).x == 0.0  # and usable again
-    finally:
-        rig.close()
 
 
 def test_a_command_that_never_gets_an_answer(calibration):
-    rig = make_rig(calibration, command_timeout_s=0.3)
-    try:
+    with make_rig(calibration, command_timeout_s=0.3) as rig:
         rig.press(100.0, 40.0)
         inject(rig, 2, stall_at=0)  # the press line is never answered
         with pytest.raises(GrblTimeout):
@@ -166,21 +155,16 @@ def test_a_command_that_never_gets_an_answer(calibration):
         assert rig.position == pytest.approx((120.0, 40.0, 25.0))
         assert rig._grbl.ignored_lines == 0
         assert rig.press(120.0, 40.0).x == 120.0
-    finally:
-        rig.close()
 
 
 def test_disconnect_mid_press_loses_the_position(calibration):
-    rig = make_rig(calibration)
-    try:
+    with make_rig(calibration) as rig:
         rig.press(100.0, 40.0)
         inject(rig, 2, disconnect_at=0)
         with pytest.raises(PositionLost, match="link to GRBL was lost"):
             rig.press(120.0, 40.0)
         with pytest.raises(PositionLost):
             rig.press(120.0, 40.0)
-    finally:
-        rig.close()
 
 
 class _InterruptOnSync:
@@ -202,8 +186,7 @@ class _InterruptOnSync:
 
 def test_ctrl_c_during_motion_holds_resets_and_keeps_position(calibration):
     log = _InterruptOnSync()
-    rig = make_rig(calibration, "fake://?speed=0.05&homed=1", wire_log=log)
-    try:
+    with make_rig(calibration, "fake://?speed=0.05&homed=1", wire_log=log) as rig:
         log.armed = True
         with pytest.raises(KeyboardInterrupt):
             rig.press(100.0, 40.0)  # interrupted while travelling
@@ -217,8 +200,6 @@ def test_ctrl_c_during_motion_holds_resets_and_keeps_position(calibration):
             "> b'\\x18'" in line for line in log.text
         )
         assert rig.press(100.0, 40.0).x == 100.0
-    finally:
-        rig.close()
 
 
 class _InterruptingCamera:
@@ -244,27 +225,21 @@ class _InterruptingCamera:
 
 def test_ctrl_c_at_depth_retracts_the_sensor(calibration):
     camera = _InterruptingCamera(at=3)  # 1: the reference, 2: first press, 3: second press
-    rig = make_rig(calibration, camera=camera)
-    try:
+    with make_rig(calibration, camera=camera) as rig:
         rig.press(100.0, 40.0)
         with pytest.raises(KeyboardInterrupt):
             rig.press(120.0, 40.0)
         assert board(rig._grbl).position[2] == pytest.approx(-50.0)  # back at safe z
         assert rig.position == pytest.approx((120.0, 40.0, 25.0))
-    finally:
-        rig.close()
     assert camera.closed
 
 
 def test_power_up_alarm_needs_homing(calibration):
     with pytest.raises(PositionLost, match="Alarm"):
         make_rig(calibration, "fake://?speed=0")
-    rig = make_rig(calibration, "fake://?speed=0", home=True)
-    try:
+    with make_rig(calibration, "fake://?speed=0", home=True) as rig:
         assert rig.describe()["homed_at_start"] is True
         assert rig.press(10.0, 10.0).x == 10.0
-    finally:
-        rig.close()
 
 
 def test_envelope_beyond_grbl_travel_is_a_calibration_error(calibration):
@@ -279,8 +254,7 @@ def test_envelope_beyond_grbl_travel_is_a_calibration_error(calibration):
 
 def test_describe_artifacts_and_ground_truth(calibration):
     truth = Beads([(100.0, 40.0)])
-    rig = make_rig(calibration, truth=truth)
-    try:
+    with make_rig(calibration, truth=truth) as rig:
         description = rig.describe()
         json.dumps(description)
         assert description["port"].startswith("fake://")
@@ -292,13 +266,8 @@ def test_describe_artifacts_and_ground_truth(calibration):
         assert np.array_equal(reference, rig.camera.reference_image)  # captured out of contact
         grid = rig.workspace.grid(5.0)
         assert rig.ground_truth(grid).beads.any()
-    finally:
-        rig.close()
-    bare = make_rig(calibration)
-    try:
+    with make_rig(calibration) as bare:
         assert bare.ground_truth(grid) is None
-    finally:
-        bare.close()
 
 
 def test_close_releases_everything_and_is_idempotent(calibration):
@@ -326,8 +295,7 @@ def _wait(predicate, timeout: float = 2.0) -> bool:
 
 
 def test_a_hard_limit_alarm_between_presses_loses_the_position(calibration):
-    rig = make_rig(calibration)
-    try:
+    with make_rig(calibration) as rig:
         rig.press(100.0, 40.0)
         inject(rig, 1, alarm_at=0, alarm_code=1)
         board(rig._grbl).write(b"\n")  # a limit switch trips while the rig waits between presses
@@ -338,13 +306,10 @@ def test_a_hard_limit_alarm_between_presses_loses_the_position(calibration):
         assert len(board(rig._grbl).lines) == sent  # nothing was sent, nothing unlocked
         assert rig.position is None and rig.lost is not None
         assert board(rig._grbl).state == "Alarm"
-    finally:
-        rig.close()
 
 
 def test_a_reset_between_presses_is_not_pressed_through(calibration):
-    rig = make_rig(calibration, "fake://?speed=0&homed=1&set=20:0")  # no soft limits to help
-    try:
+    with make_rig(calibration, "fake://?speed=0&homed=1&set=20:0") as rig:  # no soft limits to help
         rig.press(100.0, 40.0)
         fake = board(rig._grbl)
         rig._grbl.command("$N0=G20")  # a startup line: inches after every reset
@@ -356,22 +321,17 @@ def test_a_reset_between_presses_is_not_pressed_through(calibration):
         assert len(fake.targets) == targets  # nothing moved (it would have moved in inches)
         for machine in fake.targets:
             assert calibration.envelope.contains(calibration.machine.to_workspace(tuple(machine)))
-    finally:
-        rig.close()
 
 
 def test_homing_that_runs_out_of_time_is_stopped(calibration):
     short = dataclasses.replace(
         calibration, timeouts=dataclasses.replace(calibration.timeouts, homing_s=0.1)
     )
-    grbl = connect("fake://?speed=0.02")  # homing from power-up takes about a second
-    try:
+    with connect("fake://?speed=0.02") as grbl:  # homing from power-up takes about a second
         with pytest.raises(GrblTimeout):
             CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, short, home=True)
         assert board(grbl).state == "Alarm"  # reset: homing stopped (ALARM:6), nothing moves
         assert grbl.last_alarm == 6
-    finally:
-        grbl.close()
 
 
 def test_ctrl_c_during_homing_stops_the_machine(calibration):
@@ -457,38 +417,30 @@ def test_a_reset_at_depth_is_not_retracted_through(calibration):
 @pytest.mark.parametrize("stored", ["G53 G0 X-10", "X-5 Y-5", "G28"])
 def test_startup_lines_that_move_are_refused(calibration, stored):
     """GRBL runs its startup lines after every homing and every reset, the rig's own included."""
-    grbl = connect()
-    try:
+    with connect() as grbl:
         grbl.command(f"$N1={stored}")
         targets = len(board(grbl).targets)
         with pytest.raises(RigError, match=r"startup line \$N1="):
             CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, calibration, home=True)
         assert len(board(grbl).targets) == targets  # refused before homing ran it
-    finally:
-        grbl.close()
 
 
 def test_startup_lines_that_only_set_modes_are_fine(calibration):
-    grbl = connect()
-    try:
+    with connect() as grbl:
         grbl.command("$N0=G20 G91 G0")
         grbl.command("$N1=G92 X0")
-        rig = CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, calibration, home=True)
-        try:
+        with CncRig(
+            grbl, _InterruptingCamera(at=0), depth_from_frames, calibration, home=True
+        ) as rig:
             rig.press(100.0, 40.0)  # in mm and absolute although the startup lines set G20 G91
             assert rig.position == pytest.approx((100.0, 40.0, 25.0))
             machine = calibration.machine.to_machine((100.0, 40.0, 25.0))
             assert board(grbl).targets[-1] == pytest.approx(machine)
-        finally:
-            rig.close()
-    finally:
-        grbl.close()
 
 
 def test_a_build_without_the_power_up_homing_lock_must_home(calibration):
     """'L' in $I: GRBL powers up Idle with MPos 0 wherever the machine is; Idle proves nothing."""
-    grbl = connect()
-    try:
+    with connect() as grbl:
         build = dataclasses.replace(grbl.info.build, options="VL")
         grbl.info = dataclasses.replace(grbl.info, build=build)
         sent = len(board(grbl).lines)
@@ -497,20 +449,15 @@ def test_a_build_without_the_power_up_homing_lock_must_home(calibration):
         assert len(board(grbl).lines) == sent  # not a line sent, let alone a move
         rig = CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, calibration, home=True)
         rig.close()
-    finally:
-        grbl.close()
 
 
 def test_a_reset_from_elsewhere_mid_descent_is_named_as_alarm_3(calibration):
-    rig = make_rig(calibration)
-    try:
+    with make_rig(calibration) as rig:
         rig.press(100.0, 40.0)
         inject(rig, 1, reset_at=0)  # from safe z: the press (1) is the first line, halfway down
         with pytest.raises(PositionLost, match=r"ALARM:3 \(Reset while in motion") as error:
             rig.press(120.0, 40.0)
         assert "home the machine" in str(error.value)
-    finally:
-        rig.close()
 
 
 def test_soft_limits_off_and_an_envelope_beyond_the_travel_is_refused(calibration):
@@ -519,20 +466,16 @@ def test_soft_limits_off_and_an_envelope_beyond_the_travel_is_refused(calibratio
     with pytest.raises(ConfigurationError, match=r"\$20=0.*--beyond-travel") as error:
         make_rig(calibration, url)
     assert error.value.key == "machine.origin_mm"
-    rig = make_rig(calibration, url, beyond_travel=True)  # the user says the machine reaches it
-    try:
+    with make_rig(
+        calibration, url, beyond_travel=True
+    ) as rig:  # the user says the machine reaches it
         rig.press(100.0, 40.0)
-    finally:
-        rig.close()
 
 
 def test_soft_limits_off_with_an_envelope_inside_the_travel_runs(calibration):
-    rig = make_rig(calibration, "fake://?speed=0&homed=1&set=20:0")  # $130 = 400 mm
-    try:
+    with make_rig(calibration, "fake://?speed=0&homed=1&set=20:0") as rig:  # $130 = 400 mm
         rig.press(100.0, 40.0)
         assert rig.position == pytest.approx((100.0, 40.0, 25.0))
-    finally:
-        rig.close()
 
 
 def test_a_depth_model_that_hangs_fails_the_press_within_its_limit(calibration):
@@ -561,8 +504,7 @@ def test_a_depth_model_that_hangs_fails_the_press_within_its_limit(calibration):
 def test_the_rig_time_model_matches_the_emulators_machine_time(calibration):
     from palpate.explore.method.metrics import RigTimeModel
 
-    rig = make_rig(calibration)
-    try:
+    with make_rig(calibration) as rig:
         timing = rig.press_timing()
         assert timing["stroke_mm"] == pytest.approx(24.3) and timing["z_accel_mm_s2"] == 50.0
         model = RigTimeModel(**timing | {"dwell_s": 0.0}, capture_s=0.0)
@@ -579,15 +521,12 @@ def test_the_rig_time_model_matches_the_emulators_machine_time(calibration):
         assert sum(RigTimeModel(dwell_s=0, capture_s=0).press_time_s(leg) for leg in legs) < (
             0.6 * spent
         )
-    finally:
-        rig.close()
 
 
 def test_the_rig_s_envelope_guards_the_controller_s_own_jogs_and_moves(calibration):
     from palpate.hardware.errors import EnvelopeError
 
-    rig = make_rig(calibration)
-    try:
+    with make_rig(calibration) as rig:
         rig.press(100.0, 40.0)  # at safe z over (100, 40)
         sent = len(board(rig._grbl).lines)
         with pytest.raises(EnvelopeError, match="below the floor"):
@@ -599,40 +538,29 @@ def test_the_rig_s_envelope_guards_the_controller_s_own_jogs_and_moves(calibrati
         assert len(board(rig._grbl).lines) == sent
         rig._grbl.jog(x=5.0, feed_mm_s=5.0, incremental=True)  # inside: sent
         assert len(board(rig._grbl).lines) == sent + 1
-    finally:
-        rig.close()
 
 
 @pytest.mark.parametrize("power_up", ["unlocked", "homing_late"])
 def test_an_idle_board_never_homed_is_not_pressed_without_a_reason(calibration, power_up):
     """GRBL locks only at power-up: after `$X`, or `$22=1` written later, it is Idle unhomed."""
     url = f"fake://?speed=0&power_up={power_up}"
-    grbl = connect(url)
-    try:
+    with connect(url) as grbl:
         assert grbl.status().state == "Idle"
         sent = len(board(grbl).lines)
         with pytest.raises(PositionLost, match=r"no reason to trust .* --home"):
             CncRig(grbl, _InterruptingCamera(at=0), depth_from_frames, calibration)
         assert len(board(grbl).lines) == sent and not board(grbl).targets  # nothing moved
-    finally:
-        grbl.close()
-    homed = make_rig(calibration, url, home=True)
-    try:
+    with make_rig(calibration, url, home=True) as homed:
         assert homed.position_trust == {"homed": True, "reason": "homed by palpate (--home)"}
         touch = homed.press(100.0, 40.0)
         # Pressed where it was told: the homing cycle set the frame the calibration speaks.
         assert touch.meta["workspace_mm"][:2] == pytest.approx([100.0, 40.0], abs=1e-6)
-    finally:
-        homed.close()
 
 
 def test_a_stated_reason_to_trust_the_position_is_recorded(calibration):
-    rig = make_rig(calibration, trust_position="  homed with the pendant at 09:10 ")
-    try:
+    with make_rig(calibration, trust_position="  homed with the pendant at 09:10 ") as rig:
         trust = rig.describe()["position_trust"]
         assert trust == {"homed": False, "reason": "homed with the pendant at 09:10"}
-    finally:
-        rig.close()
     with pytest.raises(ConfigurationError, match="needs a reason"):
         make_rig(calibration, trust_position=" ")
 
@@ -647,8 +575,7 @@ def test_a_failed_homing_cycle_loses_the_position(calibration):
 def test_the_rig_time_model_counts_the_first_press_from_the_park_position(calibration):
     from palpate.explore.method.metrics import RigTimeModel
 
-    rig = make_rig(calibration, "fake://?speed=0", home=True)  # parked where homing left it
-    try:
+    with make_rig(calibration, "fake://?speed=0", home=True) as rig:  # parked where homing left it
         timing = rig.press_timing()
         start = rig.position
         assert timing["start_xy_mm"] == pytest.approx(start[:2])
@@ -661,5 +588,3 @@ def test_the_rig_time_model_counts_the_first_press_from_the_park_position(calibr
         # slower axis's, so it errs a little on the long side.
         assert model.first_press_s(50.0, 40.0) == pytest.approx(spent, rel=0.05)
         assert model.press_time_s(0.0) < 0.7 * spent  # counting the way from the park as 0
-    finally:
-        rig.close()

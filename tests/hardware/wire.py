@@ -1,4 +1,9 @@
-"""`Wire`: the host end of an emulated serial line, line by line (emulator and driver tests)."""
+"""`Wire`: the host end of an emulated serial line, line by line (emulator and driver tests).
+
+A test holds one with ``with Wire(...) as w:``, which powers the board off however the test ends
+(as ``with connect(...) as controller:`` does for a driver on ``fake://``, and a rig's own
+``with``).
+"""
 
 from __future__ import annotations
 
@@ -8,11 +13,17 @@ from palpate.hardware.emulator.board import FakeGrbl
 
 
 class Wire:
-    """The host end of an emulated serial line, line by line."""
+    """The host end of an emulated serial line, line by line; ``with`` closes the board."""
 
     def __init__(self, **options) -> None:
         self.board = FakeGrbl(**options)
         self._buffer = b""
+
+    def __enter__(self) -> Wire:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
 
     def send(self, text: str | bytes) -> None:
         self.board.write(text.encode() if isinstance(text, str) else text)

@@ -107,8 +107,7 @@ def test_soft_limit_alarm_locks_until_reset_and_keeps_position(homed):
 
 
 def test_dwell_waits_for_motion_to_finish():
-    w = Wire(time_scale=0.05, homed=True)
-    try:
+    with Wire(time_scale=0.05, homed=True) as w:
         w.until("Grbl")
         # 100 mm at 50 mm/s takes about 2.1 s on the machine, 0.1 s here.
         w.send("G53 G1 X-101 F3000\nG4 P0.01\n")
@@ -119,13 +118,10 @@ def test_dwell_waits_for_motion_to_finish():
         elapsed = time.monotonic() - start
         assert elapsed >= 0.09
         assert "<Idle|MPos:-101.000,-1.000,-1.000" in w.status()
-    finally:
-        w.close()
 
 
 def test_feed_hold_decelerates_then_resumes():
-    w = Wire(time_scale=0.1, homed=True)
-    try:
+    with Wire(time_scale=0.1, homed=True) as w:
         w.until("Grbl")
         w.ask("G53 G1 X-201 F3000")
         time.sleep(0.1)
@@ -140,13 +136,10 @@ def test_feed_hold_decelerates_then_resumes():
         w.send(b"~")
         assert w.board.wait_until(lambda b: b.state == "Idle", 10.0)
         assert np.allclose(w.board.position, [-201, -1, -1])
-    finally:
-        w.close()
 
 
 def test_reset_while_moving_is_alarm_3_and_loses_steps():
-    w = Wire(time_scale=0.1, homed=True)
-    try:
+    with Wire(time_scale=0.1, homed=True) as w:
         w.until("Grbl")
         w.ask("G53 G1 X-201 F3000")
         time.sleep(0.2)
@@ -155,13 +148,10 @@ def test_reset_while_moving_is_alarm_3_and_loses_steps():
         assert w.line() == "[MSG:'$H'|'$X' to unlock]"
         # The axes coasted on past the counted steps: MPos no longer says where they are.
         assert np.linalg.norm(w.board.true_position - w.board.position) > 0.5
-    finally:
-        w.close()
 
 
 def test_reset_after_a_completed_hold_keeps_position():
-    w = Wire(time_scale=0.1, homed=True)
-    try:
+    with Wire(time_scale=0.1, homed=True) as w:
         w.until("Grbl")
         w.ask("G53 G1 X-201 F3000")
         time.sleep(0.1)
@@ -171,26 +161,20 @@ def test_reset_after_a_completed_hold_keeps_position():
         assert w.until("Grbl")[0] == ""  # no alarm: the axes were at rest
         assert w.status().startswith("<Idle")
         assert np.allclose(w.board.true_position, w.board.position)
-    finally:
-        w.close()
 
 
 def test_stray_ok_of_an_interrupted_dwell_comes_before_the_banner():
-    w = Wire(time_scale=0.1, homed=True)
-    try:
+    with Wire(time_scale=0.1, homed=True) as w:
         w.until("Grbl")
         w.send("G53 G1 X-201 F3000\nG4 P0.01\n")
         assert w.line() == "ok"
         time.sleep(0.05)
         w.send(b"\x18")
         assert w.until("Grbl") == ["ALARM:3", "ok", "", "Grbl 1.1h ['$' for help]"]
-    finally:
-        w.close()
 
 
 def test_homing_takes_time_and_sends_no_status_until_done():
-    w = Wire(time_scale=0.02)
-    try:
+    with Wire(time_scale=0.02) as w:
         w.until("Grbl")
         w.line()
         w.send("$H\n")
@@ -201,13 +185,10 @@ def test_homing_takes_time_and_sends_no_status_until_done():
         assert lines[-1] == "ok"
         # The deferred status request is answered once homing is done.
         assert w.line().startswith("<Idle|MPos:-1.000,-1.000,-1.000")
-    finally:
-        w.close()
 
 
 def test_jog_locks_out_gcode_and_can_be_cancelled():
-    w = Wire(time_scale=0.2, homed=True)
-    try:
+    with Wire(time_scale=0.2, homed=True) as w:
         w.until("Grbl")
         assert w.ask("$J=G91 X-100 F3000") == ["ok"]
         assert w.status().startswith("<Jog")
@@ -220,8 +201,6 @@ def test_jog_locks_out_gcode_and_can_be_cancelled():
         assert w.ask("$J=G21 G91 X-1 F600") == ["ok"]  # G21/G91 allowed in a jog
         assert w.ask("$J=G1 X-1 F600")[-1] == "error:16"
         assert w.ask("$J=X-1")[-1] == "error:22"
-    finally:
-        w.close()
 
 
 def test_restore_defaults_answers_then_resets(homed):
@@ -268,8 +247,7 @@ def test_check_mode_parses_without_moving_and_resets_when_left(homed):
 
 
 def test_receive_buffer_drops_bytes_past_its_size():
-    w = Wire(time_scale=0.0, homed=True)
-    try:
+    with Wire(time_scale=0.0, homed=True) as w:
         w.until("Grbl")
         w.board.close()  # stop the firmware so nothing drains the buffer
         board = w.board
@@ -277,13 +255,10 @@ def test_receive_buffer_drops_bytes_past_its_size():
         board.write(b"G4P0\n" * 40)
         assert len(board._rx) == 127 and board.dropped_bytes == 200 - 127
         board._closed = True
-    finally:
-        w.close()
 
 
 def test_planner_full_delays_the_ok():
-    w = Wire(time_scale=0.05, homed=True)
-    try:
+    with Wire(time_scale=0.05, homed=True) as w:
         w.until("Grbl")
         w.ask("G1 X-2 F600")
         # 18 moves of 10 mm (1 s each on the machine, 50 ms here) in 126 bytes of buffer.
@@ -292,26 +267,20 @@ def test_planner_full_delays_the_ok():
         assert w.quiet(0.0).count(b"ok") == 15  # 15 planner blocks; the rest wait for room
         assert w.board.wait_until(lambda b: len(b.lines) == 19 and b.state == "Idle", 10.0)
         assert w.board.dropped_bytes == 0
-    finally:
-        w.close()
 
 
 def test_fault_alarm_halfway_through_a_move():
-    w = Wire(time_scale=0.0, homed=True, faults=Faults(alarm_at=2, alarm_code=1))
-    try:
+    with Wire(time_scale=0.0, homed=True, faults=Faults(alarm_at=2, alarm_code=1)) as w:
         w.until("Grbl")
         assert w.ask("G53 G0 X-1") == ["ok"]  # line 1
         w.send("G53 G1 X-101 F3000\n")  # line 2: halfway, a hard limit
         assert w.until("ALARM") == ["ok", "ALARM:1"]
         assert w.line() == "[MSG:Reset to continue]"
         assert np.allclose(w.board.position, [-51, -1, -1])
-    finally:
-        w.close()
 
 
 def test_fault_stall_is_unanswered_but_realtime_works(homed):
-    w = Wire(time_scale=0.0, homed=True, faults=Faults(stall_at=2))
-    try:
+    with Wire(time_scale=0.0, homed=True, faults=Faults(stall_at=2)) as w:
         w.until("Grbl")
         w.ask("G21")
         w.send("G90\nG91\n")
@@ -319,13 +288,12 @@ def test_fault_stall_is_unanswered_but_realtime_works(homed):
         assert b"ok" not in w.quiet()  # ... but the lines are not
         w.send(b"\x18")
         assert w.until("Grbl")[0] == "ok"  # the stuck line is answered by the reset
-    finally:
-        w.close()
 
 
 def test_fault_garbage_and_disconnect():
-    w = Wire(time_scale=0.0, homed=True, faults=Faults(garbage_at=(1,), disconnect_at=3, seed=4))
-    try:
+    with Wire(
+        time_scale=0.0, homed=True, faults=Faults(garbage_at=(1,), disconnect_at=3, seed=4)
+    ) as w:
         w.until("Grbl")
         w.send("G21\n")
         first = w.line()
@@ -338,8 +306,6 @@ def test_fault_garbage_and_disconnect():
             w.board.write(b"?")
         with pytest.raises(LinkDown):
             w.board.read(1, 0.01)
-    finally:
-        w.close()
 
 
 def test_hard_limit_switch_when_enabled(homed):
@@ -351,8 +317,7 @@ def test_hard_limit_switch_when_enabled(homed):
 
 
 def test_reset_during_homing_is_alarm_6():
-    w = Wire(time_scale=0.05)
-    try:
+    with Wire(time_scale=0.05) as w:
         w.until("Grbl")
         w.line()
         w.send("$H\n")
@@ -360,8 +325,6 @@ def test_reset_during_homing_is_alarm_6():
         w.send(b"\x18")
         assert w.until("Grbl") == ["ALARM:6", "ok", "", "Grbl 1.1h ['$' for help]"]
         assert w.line() == "[MSG:'$H'|'$X' to unlock]"
-    finally:
-        w.close()
 
 
 # ---------------------------------------------------------------------- the emulator's parts

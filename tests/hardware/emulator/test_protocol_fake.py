@@ -27,42 +27,30 @@ def test_bad_urls_are_serial_exceptions(url):
 
 
 def test_serial_for_url_opens_a_fresh_board_each_time():
-    first = serial.serial_for_url("fake://?speed=0&set=130:500", timeout=0.5)
-    try:
+    with serial.serial_for_url("fake://?speed=0&set=130:500", timeout=0.5) as first:
         assert b"Grbl 1.1h" in first.read(60)
         first.write(b"$X\n$130=300\n")
         time.sleep(0.05)
         first.reset_input_buffer()
         assert first.in_waiting == 0
         assert first.board.settings[130] == 300
-    finally:
-        first.close()
-    second = serial.serial_for_url("fake://?speed=0&set=130:500", timeout=0.5)
-    try:
+    with serial.serial_for_url("fake://?speed=0&set=130:500", timeout=0.5) as second:
         assert second.board.settings[130] == 500  # a new board: power-up state
-    finally:
-        second.close()
 
 
 def test_read_honours_the_port_timeout():
-    port = serial.serial_for_url("fake://?speed=0", timeout=0.1)
-    try:
+    with serial.serial_for_url("fake://?speed=0", timeout=0.1) as port:
         port.read(200)  # the banner and the lock message
         start = time.monotonic()
         assert port.read(10) == b""
         assert 0.08 < time.monotonic() - start < 1.0
-    finally:
-        port.close()
 
 
 def test_a_cut_link_raises_serial_exceptions():
-    port = serial.serial_for_url("fake://?speed=0&disconnect_at=1", timeout=0.1)
-    try:
+    with serial.serial_for_url("fake://?speed=0&disconnect_at=1", timeout=0.1) as port:
         port.write(b"G21\n")
         assert port.board.wait_until(lambda b: b.disconnected, 10.0)
         with pytest.raises(serial.SerialException):
             port.read(1)
         with pytest.raises(serial.SerialException):
             port.write(b"?")
-    finally:
-        port.close()

@@ -47,8 +47,7 @@ def test_errors_carry_grbl_code_meaning_and_line(grbl):
 
 
 def test_alarm_fails_every_waiting_command_at_once():
-    controller = connect("fake://?speed=0.2&homed=1&alarm_at=3&alarm_code=1")  # after $I, $$
-    try:
+    with connect("fake://?speed=0.2&homed=1&alarm_at=3&alarm_code=1") as controller:  # after $I, $$
         pending = [controller.send("G53 G1 X-301 F3000")]  # the alarm fires halfway along it
         pending.append(controller.send("G4 P0.01"))  # waits for the move ...
         pending += [controller.send(line) for line in ("G21", "G90", "G94")]  # ... these wait
@@ -66,8 +65,6 @@ def test_alarm_fails_every_waiting_command_at_once():
         report = controller.soft_reset()
         assert controller.critical_alarm is None and report.banner == "1.1h"
         assert controller.status().state == "Alarm"
-    finally:
-        controller.close()
 
 
 def test_status_caches_wco_and_computes_wpos(grbl):
@@ -85,8 +82,7 @@ def test_status_caches_wco_and_computes_wpos(grbl):
 
 
 def test_a_command_that_never_gets_an_answer_times_out_and_a_reset_recovers():
-    controller = connect("fake://?speed=0&homed=1&stall_at=4")  # connect sent lines 1, 2
-    try:
+    with connect("fake://?speed=0&homed=1&stall_at=4") as controller:  # connect sent lines 1, 2
         controller.command("G21")
         start = time.monotonic()
         with pytest.raises(GrblTimeout):
@@ -97,30 +93,23 @@ def test_a_command_that_never_gets_an_answer_times_out_and_a_reset_recovers():
         assert report.alarm is None
         assert controller.command("G21").line == "G21"  # answers line up again
         assert controller.ignored_lines == 0
-    finally:
-        controller.close()
 
 
 def test_garbage_and_unknown_lines_are_ignored_and_counted():
-    controller = connect("fake://?speed=0&homed=1&garbage_at=3,4&seed=7")
-    try:
+    with connect("fake://?speed=0&homed=1&garbage_at=3,4&seed=7") as controller:
         controller.command("G21")
         controller.command("G90")
         assert controller.command("G94").line == "G94"
         assert controller.ignored_lines == 2
-    finally:
-        controller.close()
 
 
 def test_line_noise_goes_to_an_ascii_wire_log_as_the_bytes_that_came(tmp_path):
     path = tmp_path / "wire.log"
-    with open(path, "w", encoding="ascii") as log:  # the strictest log a user could give
-        controller = connect("fake://?speed=0&homed=1&garbage_at=3&seed=7", wire_log=log)
-        try:
-            assert controller.command("G21").line == "G21"
-            assert controller.command("G90").line == "G90"  # the reader is still there
-        finally:
-            controller.close()
+    url = "fake://?speed=0&homed=1&garbage_at=3&seed=7"
+    # The strictest log a user could give: ASCII only.
+    with open(path, "w", encoding="ascii") as log, connect(url, wire_log=log) as controller:
+        assert controller.command("G21").line == "G21"
+        assert controller.command("G90").line == "G90"  # the reader is still there
     text = path.read_text(encoding="ascii")
     assert "\\x" in text and "< ok" in text
 
@@ -137,20 +126,16 @@ def test_a_failing_reader_thread_fails_the_callers_with_a_typed_error():
             return super().write(text)
 
     log = BrokenLog()
-    controller = connect("fake://?speed=0&homed=1", wire_log=log)
-    try:
+    with connect("fake://?speed=0&homed=1", wire_log=log) as controller:
         log.armed = True
         with pytest.raises(LinkLost, match=r"reader thread failed.*UnicodeEncodeError"):
             controller.command("G21", timeout_s=30.0)
         with pytest.raises(LinkLost):
             controller.command("G90")
-    finally:
-        controller.close()
 
 
 def test_stray_ok_after_a_reset_is_discarded():
-    controller = connect("fake://?speed=0.2&homed=1")
-    try:
+    with connect("fake://?speed=0.2&homed=1") as controller:
         controller.move_to(-301, feed_mm_s=50)
         waiting = controller.send("G4 P0.01")  # GRBL answers it only when the move ends
         time.sleep(0.05)
@@ -161,13 +146,10 @@ def test_stray_ok_after_a_reset_is_discarded():
         assert controller.ignored_lines == 0  # the stray ok was expected, not counted
         controller.unlock()
         assert controller.command("G21").lines == ()
-    finally:
-        controller.close()
 
 
 def test_a_board_that_resets_by_itself_drops_waiting_commands():
-    controller = connect("fake://?speed=0.2&homed=1")
-    try:
+    with connect("fake://?speed=0.2&homed=1") as controller:
         controller.move_to(-301, feed_mm_s=50)
         waiting = controller.send("G4 P0.01")
         controller.realtime(b"\x18")  # as if the reset button were pressed
@@ -177,13 +159,10 @@ def test_a_board_that_resets_by_itself_drops_waiting_commands():
         while controller.unexpected_resets == 0 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert controller.unexpected_resets == 1
-    finally:
-        controller.close()
 
 
 def test_error_9_during_a_jog_and_jog_cancel():
-    controller = connect("fake://?speed=0.2&homed=1")
-    try:
+    with connect("fake://?speed=0.2&homed=1") as controller:
         controller.jog(x=-100, feed_mm_s=50, incremental=True)
         with pytest.raises(GrblError) as error:
             controller.move_to(-5, feed_mm_s=10)
@@ -191,8 +170,6 @@ def test_error_9_during_a_jog_and_jog_cancel():
         controller.jog_cancel()
         assert controller.wait_idle(2.0).state == "Idle"
         controller.move_to(-5, feed_mm_s=10)
-    finally:
-        controller.close()
 
 
 def test_restore_defaults_waits_for_the_restart_and_rereads_settings(grbl):
@@ -204,21 +181,17 @@ def test_restore_defaults_waits_for_the_restart_and_rereads_settings(grbl):
 
 
 def test_character_counting_never_overflows_a_small_buffer():
-    controller = connect("fake://?speed=0&homed=1&rx_buffer=32")
-    try:
+    with connect("fake://?speed=0&homed=1&rx_buffer=32") as controller:
         assert controller.info.build.rx_buffer_size == 32
         pending = [controller.send(f"G53 G1 X-{1 + i % 7}.5 F3000") for i in range(60)]
         for item in pending:
             item.result(2.0)
         assert board(controller).dropped_bytes == 0
         assert len(board(controller).lines) == 62
-    finally:
-        controller.close()
 
 
 def test_wait_idle_hold_and_resume():
-    controller = connect("fake://?speed=0.1&homed=1")
-    try:
+    with connect("fake://?speed=0.1&homed=1") as controller:
         controller.move_to(-301, feed_mm_s=50)
         time.sleep(0.05)
         held = controller.hold_and_wait(2.0)
@@ -227,20 +200,15 @@ def test_wait_idle_hold_and_resume():
             controller.wait_idle(1.0)
         controller.cycle_start()
         assert controller.wait_idle(5.0).mpos == pytest.approx((-301.0, -1.0, -1.0))
-    finally:
-        controller.close()
 
 
 def test_homing_from_power_up(tmp_path):
     log = io.StringIO()
-    controller = connect("fake://?speed=0.01", wire_log=log)
-    try:
+    with connect("fake://?speed=0.01", wire_log=log) as controller:
         assert controller.status().state == "Alarm"
         controller.home(timeout_s=10.0)
         assert controller.status().mpos == (-1.0, -1.0, -1.0)
         assert "> $H" in log.getvalue() and "< ok" in log.getvalue()
-    finally:
-        controller.close()
 
 
 def test_lines_are_checked_before_sending(grbl):
@@ -254,8 +222,7 @@ def test_lines_are_checked_before_sending(grbl):
 
 
 def test_link_lost_mid_command_fails_waiting_and_later_commands():
-    controller = connect("fake://?speed=0&homed=1&disconnect_at=4")
-    try:
+    with connect("fake://?speed=0&homed=1&disconnect_at=4") as controller:
         controller.command("G21")
         with pytest.raises(LinkLost):
             controller.command("G90", timeout_s=2.0)
@@ -264,8 +231,6 @@ def test_link_lost_mid_command_fails_waiting_and_later_commands():
             controller.command("G21")
         with pytest.raises(LinkLost):
             controller.status()
-    finally:
-        controller.close()
 
 
 def test_nothing_there_is_a_timeout():
@@ -285,6 +250,7 @@ def test_nothing_there_is_a_timeout():
         def close(self):
             pass
 
+    # Not `with`: entering a controller connects it, and connecting is what this test watches.
     controller = GrblController("silent://", banner_timeout_s=0.1, serial_factory=Silent)
     try:
         with pytest.raises(GrblTimeout, match="no GRBL answered"):
@@ -310,7 +276,7 @@ def test_connect_without_a_banner_checks_grbl_is_there():
 
     controller = GrblController("board://", banner_timeout_s=0.1, serial_factory=already_running)
     try:
-        info = controller.connect()
+        info = controller.connect()  # not `with`, which would connect before the test does
         assert info.version == "1.1h" and info.build.version.startswith("1.1h")  # from $I
     finally:
         controller.close()

@@ -44,8 +44,9 @@ def _after_connect(controller, offset: int = 1) -> int:
 def test_a_reset_sent_during_the_alarm_report_delay_is_dropped():
     # report_alarm_message waits 500 ms; after ALARM:1/2, protocol.c then clears the reset flag
     # (system_clear_exec_state_flag(EXEC_RESET)) and only a reset after that is taken.
-    w = Wire(time_scale=2.0, homed=True)  # a 1 s delay, so the early reset surely comes in it
-    try:
+    with Wire(
+        time_scale=2.0, homed=True
+    ) as w:  # a 1 s delay, so the early reset surely comes in it
         w.until("Grbl")
         w.send("G53 G0 X5\n")  # beyond travel: ALARM:2
         assert w.until("ALARM") == ["ALARM:2"]
@@ -55,14 +56,11 @@ def test_a_reset_sent_during_the_alarm_report_delay_is_dropped():
         assert w.board.state == "Alarm" and w.board._critical
         w.send(b"\x18")  # now it is taken
         assert w.until("Grbl", timeout=5.0)[-1] == "Grbl 1.1h ['$' for help]"
-    finally:
-        w.close()
 
 
 def test_soft_reset_waits_for_reset_to_continue_after_a_locking_alarm():
     log = io.StringIO()
-    controller = connect("fake://?speed=1&homed=1", wire_log=log)
-    try:
+    with connect("fake://?speed=1&homed=1", wire_log=log) as controller:
         with pytest.raises(GrblAlarm):
             controller.command("G53 G0 X5")  # beyond travel: ALARM:2, 0.5 s before the message
         assert controller.critical_alarm == 2
@@ -70,13 +68,10 @@ def test_soft_reset_waits_for_reset_to_continue_after_a_locking_alarm():
         assert report.banner == "1.1h" and controller.critical_alarm is None
         wire = log.getvalue()
         assert wire.index("< [MSG:Reset to continue]") < wire.index("> b'\\x18'")
-    finally:
-        controller.close()
 
 
 def test_every_alarm_holds_the_board_for_the_report_delay():
-    w = Wire(time_scale=0.2, homed=True)
-    try:
+    with Wire(time_scale=0.2, homed=True) as w:
         w.until("Grbl")
         w.ask("G53 G1 X-201 F3000")
         time.sleep(0.05)
@@ -85,8 +80,6 @@ def test_every_alarm_holds_the_board_for_the_report_delay():
         assert w.board._delay is not None  # nothing else runs meanwhile
         assert w.until("Grbl") == ["", "Grbl 1.1h ['$' for help]"]
         assert ALARM_DELAY_S == 0.5
-    finally:
-        w.close()
 
 
 # ---------------------------------------------------------------------- ok, then the alarm
@@ -95,31 +88,24 @@ def test_every_alarm_holds_the_board_for_the_report_delay():
 def test_an_alarm_raised_in_a_dwells_last_step_comes_after_its_ok():
     # delay_sec checks realtime events before each 50 ms step, not after the last one: an alarm
     # raised then is reported after the line's ok.
-    w = Wire(time_scale=0.0, homed=True, faults=Faults(alarm_at=2, alarm_code=1))
-    try:
+    with Wire(time_scale=0.0, homed=True, faults=Faults(alarm_at=2, alarm_code=1)) as w:
         w.until("Grbl")
         w.send("G53 G1 X-21 F3000\nG4 P0.01\n")
         assert w.until("ALARM") == ["ok", "ok", "ALARM:1"]
         assert w.line() == "[MSG:Reset to continue]"
-    finally:
-        w.close()
 
 
 def test_sync_is_not_done_when_an_alarm_follows_its_ok():
-    controller = connect()
-    try:
+    with connect() as controller:
         controller.move_to(-21.0, feed_mm_s=50.0)
         board(controller).faults = Faults(alarm_at=_after_connect(controller), alarm_code=1)
         with pytest.raises(GrblAlarm) as error:
             controller.sync(timeout_s=2.0)  # its ok comes first, then ALARM:1
         assert error.value.code == 1 and controller.critical_alarm == 1
-    finally:
-        controller.close()
 
 
 def test_g4_dwells_in_steps_of_50_ms():
-    w = Wire(time_scale=0.0, homed=True)
-    try:
+    with Wire(time_scale=0.0, homed=True) as w:
         w.until("Grbl")
         w.ask("G4 P0.01")
         assert w.board.machine_time_s == pytest.approx(0.05)  # not 10 ms
@@ -127,73 +113,56 @@ def test_g4_dwells_in_steps_of_50_ms():
         assert w.board.machine_time_s == pytest.approx(0.05 + 0.15)
         w.ask("G4 P0")
         assert w.board.machine_time_s == pytest.approx(0.2)
-    finally:
-        w.close()
 
 
 # ---------------------------------------------------------------------- status reports
 
 
 def test_a_garbled_status_report_is_asked_for_again():
-    controller = connect("fake://?speed=0&homed=1&bad_status_at=1")
-    try:
+    with connect("fake://?speed=0&homed=1&bad_status_at=1") as controller:
         status = controller.status(timeout_s=2.0)
         assert status.state == "Idle" and status.mpos == (-1.0, -1.0, -1.0)
         assert controller.ignored_lines == 1  # the garbled one
-    finally:
-        controller.close()
 
 
 def test_status_gives_up_when_every_report_is_garbled_and_says_what_came():
-    controller = connect("fake://?speed=0&homed=1&bad_status_at=1,2,3")
-    try:
+    with connect("fake://?speed=0&homed=1&bad_status_at=1,2,3") as controller:
         with pytest.raises(
             GrblTimeout, match=r"3 garbled in a row, the last '<Idle\|MPos"
         ) as error:
             controller.status(timeout_s=1.0)
         assert "\\ufffd" in str(error.value) and "within 1 s" not in str(error.value)  # escaped
         assert controller.ignored_lines == 3
-    finally:
-        controller.close()
 
 
 def test_status_on_a_board_locked_by_a_limit_alarm_names_the_alarm():
     """GRBL answers nothing but a reset after ALARM:1: waiting for its report only times out."""
-    controller = connect()
-    try:
+    with connect() as controller:
         controller.move_to(-21.0, feed_mm_s=50.0)
         board(controller).faults = Faults(alarm_at=_after_connect(controller), alarm_code=1)
         with pytest.raises(GrblAlarm):
             controller.sync(timeout_s=2.0)
         with pytest.raises(GrblAlarm, match=r"ALARM:1 \(GRBL is locked until a soft reset"):
             controller.status()
-    finally:
-        controller.close()
 
 
 def test_a_late_status_report_is_asked_for_again():
     """A loaded host reads GRBL's reply 1.3 s late: palpate asks again and takes the report."""
-    controller = connect("fake://?speed=0&homed=1&status_delay_at=1&status_delay_s=1.3")
-    try:
+    with connect("fake://?speed=0&homed=1&status_delay_at=1&status_delay_s=1.3") as controller:
         status = controller.status()
         assert status.state == "Idle" and status.mpos == (-1.0, -1.0, -1.0)
         assert board(controller)._status_count == 2  # the late one and the one asked again for
-    finally:
-        controller.close()
 
 
 def test_status_asks_again_only_within_its_total_wait():
     url = "fake://?speed=0&homed=1&status_delay_at=1&status_delay_s=30"
-    controller = connect(url, status_ask_s=0.1)
-    try:
+    with connect(url, status_ask_s=0.1) as controller:
         with pytest.raises(GrblTimeout, match=r"within 0.35 s \((\d) requests\)") as error:
             controller.status(timeout_s=0.35)
         asks = int(re.search(r"\((\d) requests", str(error.value)).group(1))
         assert asks >= 2  # asked again, and stopped asking once the total wait was over
         # Every ? was answered at once; the host read none of them in time.
         assert board(controller).wait_until(lambda b: b._status_count == asks, 2.0)
-    finally:
-        controller.close()
 
 
 # ---------------------------------------------------------------------- holds and overrides
@@ -209,8 +178,7 @@ def _wait_for_log(caplog, text: str, timeout: float = 5.0) -> bool:
 
 
 def test_sync_waits_through_an_operators_feed_hold_and_says_so(caplog):
-    controller = connect("fake://?speed=0.2&homed=1")
-    try:
+    with connect("fake://?speed=0.2&homed=1") as controller:
         controller.move_to(-101.0, feed_mm_s=50.0)  # 2.1 s on the machine, 0.4 s here
         controller.feed_hold()
         result: list = []
@@ -229,24 +197,18 @@ def test_sync_waits_through_an_operators_feed_hold_and_says_so(caplog):
             waiter.join(10.0)
         assert result and result[0].line == "G4 P0.01"
         assert controller.status().mpos == pytest.approx((-101.0, -1.0, -1.0))
-    finally:
-        controller.close()
 
 
 def test_a_hold_longer_than_the_limit_stops_the_wait_and_names_the_hold():
-    controller = connect("fake://?speed=0.2&homed=1")
-    try:
+    with connect("fake://?speed=0.2&homed=1") as controller:
         controller.move_to(-101.0, feed_mm_s=50.0)
         controller.feed_hold()
         with pytest.raises(MotionHeld, match=r"feed hold \(Hold:0\) for more than 0.5 s"):
             controller.sync(timeout_s=0.1, hold_limit_s=0.5)
-    finally:
-        controller.close()
 
 
 def test_sync_waits_for_a_slow_feed_override(caplog):
-    controller = connect("fake://?speed=0.1&homed=1")
-    try:
+    with connect("fake://?speed=0.1&homed=1") as controller:
         for _ in range(9):
             controller.realtime(b"\x92")  # -10 % each: 10 %
         controller.move_to(-101.0, feed_mm_s=50.0)  # 21 s at 10 %, 2 s here
@@ -254,13 +216,10 @@ def test_sync_waits_for_a_slow_feed_override(caplog):
             reply = controller.sync(timeout_s=0.3, hold_limit_s=60.0)
         assert reply.line == "G4 P0.01"
         assert any("10 % feed override" in r.getMessage() for r in caplog.records)
-    finally:
-        controller.close()
 
 
 def test_feed_override_scales_programmed_feeds_up_to_the_axis_limit():
-    w = Wire(time_scale=0.0, homed=True)
-    try:
+    with Wire(time_scale=0.0, homed=True) as w:
         w.until("Grbl")
         w.send(bytes([0x92] * 5))  # 50 %
         w.ask("G53 G1 X-101 F3000")  # 50 mm/s programmed: 25 mm/s, 100 mm in 4.125 s
@@ -270,13 +229,10 @@ def test_feed_override_scales_programmed_feeds_up_to_the_axis_limit():
         before = w.board.machine_time_s
         w.ask("G53 G1 X-1 F3000")  # X's $110 = 3000 mm/min: the axis caps it at 50 mm/s
         assert w.board.machine_time_s - before == pytest.approx(Profile(100, 0, 50, 200).duration)
-    finally:
-        w.close()
 
 
 def test_a_new_override_changes_the_speed_of_the_move_under_way():
-    w = Wire(time_scale=0.05, homed=True)
-    try:
+    with Wire(time_scale=0.05, homed=True) as w:
         w.until("Grbl")
         w.ask("G53 G1 X-201 F3000")
         time.sleep(0.05)
@@ -286,8 +242,6 @@ def test_a_new_override_changes_the_speed_of_the_move_under_way():
         # Slower than the 4.25 s the whole move takes at 100 %, faster than all of it at 50 %.
         assert Profile(200, 0, 50, 200).duration < w.board.machine_time_s
         assert w.board.machine_time_s < Profile(200, 0, 25, 200).duration
-    finally:
-        w.close()
 
 
 @pytest.mark.parametrize(("v0", "v_max"), [(10.0, 30.0), (30.0, 10.0), (0.0, 20.0), (20.0, 20.0)])
@@ -316,11 +270,8 @@ def test_a_profile_from_a_running_start_matches_its_closed_form(v0, v_max):
 
 
 def test_without_a_banner_the_version_comes_from_build_info():
-    controller = connect("fake://?speed=0&homed=1&banner=0")
-    try:
+    with connect("fake://?speed=0&homed=1&banner=0") as controller:
         assert controller.info.version == "1.1h" and controller.info.firmware == "Grbl"
-    finally:
-        controller.close()
 
 
 def test_a_firmware_that_is_not_1_1_is_refused_without_a_banner_too():
@@ -329,8 +280,7 @@ def test_a_firmware_that_is_not_1_1_is_refused_without_a_banner_too():
 
 
 def test_grblhal_banner_build_info_and_resets_are_recognised():
-    controller = connect("fake://?speed=0.2&homed=1&firmware=grblhal&version=1.1f")
-    try:
+    with connect("fake://?speed=0.2&homed=1&firmware=grblhal&version=1.1f") as controller:
         assert controller.info.firmware == "grblHAL" and controller.info.version == "1.1f"
         assert controller.info.build.rx_buffer_size == 128
         assert controller.soft_reset().banner == "1.1f"
@@ -341,13 +291,10 @@ def test_grblhal_banner_build_info_and_resets_are_recognised():
             waiting.result(5.0)
         assert board(controller).wait_until(lambda b: b.state == "Alarm", 10.0)
         assert controller.resetting or controller.unexpected_resets == 1
-    finally:
-        controller.close()
 
 
 def test_grblhal_estop_locks_until_a_reset():
-    controller = connect("fake://?speed=0.2&homed=1&firmware=grblhal")
-    try:
+    with connect("fake://?speed=0.2&homed=1&firmware=grblhal") as controller:
         board(controller).faults = Faults(alarm_at=_after_connect(controller), alarm_code=10)
         controller.command("G21")  # the E-stop is pressed as the line runs: ok, then ALARM:10
         assert board(controller).wait_until(lambda b: b._critical, 10.0)
@@ -359,8 +306,6 @@ def test_grblhal_estop_locks_until_a_reset():
             controller.send("G21")
         controller.soft_reset(timeout_s=3.0)
         assert controller.critical_alarm is None
-    finally:
-        controller.close()
 
 
 def test_grblhal_lines_states_and_alarm_meanings():
@@ -395,8 +340,7 @@ def test_jogs_and_work_frame_moves_pass_the_guard_before_anything_is_sent():
         beyond.calls.append(target)
         return "X beyond -300" if target[0] < -300 else None
 
-    controller = connect(guard=guard)
-    try:
+    with connect(guard=guard) as controller:
         controller.command("G10 L20 P1 X0 Y0 Z0")  # work zero at the home position (-1, -1, -1)
         sent = len(board(controller).lines)
         with pytest.raises(EnvelopeError, match="X beyond -300"):
@@ -412,13 +356,10 @@ def test_jogs_and_work_frame_moves_pass_the_guard_before_anything_is_sent():
         controller.wait_idle(5.0)
         with pytest.raises(EnvelopeError):
             controller.jog(x=-5.0, feed_mm_s=50.0, incremental=True)  # -301: refused
-    finally:
-        controller.close()
 
 
 def test_the_override_in_effect_is_known_between_the_reports_that_carry_it():
-    controller = connect()
-    try:
+    with connect() as controller:
         for _ in range(5):
             controller.realtime(b"\x92")  # -10 % each: 50 %
         reports = [controller.status() for _ in range(25)]
@@ -426,5 +367,3 @@ def test_the_override_in_effect_is_known_between_the_reports_that_carry_it():
         assert all(r.overrides == (50, 100, 100) for r in reports[-10:])  # ... it holds between
         controller.soft_reset()
         assert controller.status().overrides in (None, (100, 100, 100))  # a reset clears it
-    finally:
-        controller.close()
