@@ -18,12 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from palpate.explore.method.catalog import FIXES
+from palpate.explore.method.catalog import FIXES, PolicySpec
 from palpate.explore.method.gp import GPParams
 from palpate.explore.method.perception import PerceptionParams
 from palpate.explore.method.settings import Budget, EpisodeSettings
 from palpate.explore.sweeps.compare import at_mark
-from palpate.explore.sweeps.experiment import PolicySpec, SweepPlan, SweepResult, run_sweep
+from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+from palpate.explore.sweeps.summaries import SweepResult
 from palpate.sim import sim_rig
 from palpate.sim.families import HELDOUT_SEED, family_set
 from palpate.sim.plate import bundled_configurations

@@ -29,7 +29,8 @@ from palpate.explore.sweeps.bounds import (
     reach,
 )
 from palpate.explore.sweeps.compare import at_mark, compare
-from palpate.explore.sweeps.experiment import SweepPlan, SweepResult, run_sweep
+from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+from palpate.explore.sweeps.summaries import SweepResult
 from palpate.sim import sim_rig
 from palpate.sim.families import NEW_HELDOUT_SEED, generate_family, new_heldout_set
 from palpate.sim.params import measured_footprint

@@ -20,10 +20,12 @@ from pathlib import Path
 import numpy as np
 from common import ROOT, commit, machine, write_generated
 
+from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.gp import GPParams
 from palpate.explore.method.settings import Budget, EpisodeSettings
 from palpate.explore.runs.results import EpisodeResult, load_result
-from palpate.explore.sweeps.experiment import PolicySpec, SweepPlan, SweepResult, run_sweep
+from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+from palpate.explore.sweeps.summaries import SweepResult
 from palpate.explore.views.figures import (
     figure_cross_entropy,
     figure_maps,

@@ -31,7 +31,8 @@ from palpate.explore.sweeps.bounds import (
     reach,
 )
 from palpate.explore.sweeps.compare import at_mark, compare, felt_within, presses_to_recall
-from palpate.explore.sweeps.experiment import SweepPlan, SweepResult, run_sweep
+from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+from palpate.explore.sweeps.summaries import SweepResult
 from palpate.sim import sim_rig
 from palpate.sim.families import HELDOUT_SEED, family_set
 from palpate.sim.geometry import PlateGeometry

@@ -22,7 +22,8 @@ from common import ROOT, commit
 from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.settings import Budget, EpisodeSettings
 from palpate.explore.sweeps.compare import at_mark, compare
-from palpate.explore.sweeps.experiment import EpisodeSummary, SweepPlan, SweepResult, run_sweep
+from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 from palpate.sim import sim_rig
 from palpate.sim.families import family_set
 from palpate.sim.plate import bundled_configurations

@@ -21,7 +21,8 @@ from common import ROOT, commit, machine
 from paper import MAPPING, plan
 
 from palpate.explore.method.gp import GPParams
-from palpate.explore.sweeps.experiment import SweepResult, run_sweep
+from palpate.explore.sweeps.experiment import run_sweep
+from palpate.explore.sweeps.summaries import SweepResult
 from palpate.explore.views.report import mark_index
 from palpate.sim import sim_rig
 

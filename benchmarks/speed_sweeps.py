@@ -20,7 +20,8 @@ import numpy as np
 
 from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.settings import Budget, EpisodeSettings
-from palpate.explore.sweeps.experiment import SweepPlan, SweepResult, run_sweep
+from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+from palpate.explore.sweeps.summaries import SweepResult
 from palpate.sim import sim_rig
 from palpate.sim.plate import bundled_configurations
 

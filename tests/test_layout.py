@@ -287,3 +287,49 @@ def test_python_dash_m_palpate_prints_the_version(tmp_path):
         text=True,
     )
     assert done.returncode == 0 and done.stdout.startswith("palpate ")
+
+
+def _reexports(path: Path) -> list[str]:
+    """Names in a module's ``__all__`` that it imports from elsewhere rather than defines."""
+    tree = ast.parse(path.read_text())
+    imported = {
+        alias.asname or alias.name
+        for node in tree.body
+        if isinstance(node, ast.ImportFrom)
+        for alias in node.names
+    }
+    exported = [
+        element.value
+        for node in tree.body
+        if isinstance(node, ast.Assign)
+        and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets)
+        for element in node.value.elts
+    ]
+    return [name for name in exported if name in imported]
+
+
+# Modules that still hand on names they import (to be removed as the sweep runner's were).
+# Packages' __init__ modules are the public faces and may gather names.
+_KNOWN_REEXPORTS = {
+    "palpate.explore.views.figures",
+    "palpate.explore.runs.journal",
+    "palpate.sim.sensor",
+    "palpate.sim.plate",
+    "palpate.hardware.emulator.board",
+    "palpate.hardware.grbl.controller",
+}
+
+
+def test_no_module_re_exports_what_it_imports():
+    """Callers import a name from the module that defines it (the sweep runner re-exported 15)."""
+    found = {
+        module
+        for module, path in MODULES.items()
+        if path.name != "__init__.py" and _reexports(path)
+    }
+    assert "palpate.explore.sweeps.experiment" not in found
+    assert found <= _KNOWN_REEXPORTS, (
+        f"re-exports imported names: {sorted(found - _KNOWN_REEXPORTS)}"
+    )
+    # the check can fail: the contract's package gathers names from its modules
+    assert "Touch" in _reexports(MODULES["palpate.explore"])

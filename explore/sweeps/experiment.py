@@ -24,45 +24,20 @@ from palpate.explore.runs.journal import RunDirectory, differences
 from palpate.explore.runs.results import StepRecord
 from palpate.explore.seeding import check_seed
 from palpate.explore.sweeps.executors import CONNECT_TIMEOUT_S, ENGINES, Engine, open_engine
-from palpate.explore.sweeps.reading import (
-    episode_directory,
-    example_results,
-    is_run_directory,
-    load_results,
-    load_sweep,
-    run_directories,
-)
 from palpate.explore.sweeps.summaries import (
     IDENTITY_NAMES,
-    SERIES,
-    STAGES,
     EpisodeSpec,
     EpisodeSummary,
     RigFactory,
     SweepResult,
 )
-from palpate.explore.sweeps.sweep_files import SweepDirectory, read_summaries
+from palpate.explore.sweeps.sweep_files import SweepDirectory
 
 __all__ = [
-    "ENGINES",
-    "SERIES",
-    "STAGES",
-    "EpisodeSpec",
-    "EpisodeSummary",
-    "PolicySpec",
-    "RigFactory",
     "StaleEpisodes",
     "SweepPlan",
-    "SweepResult",
     "SweepStart",
-    "episode_directory",
-    "example_results",
-    "is_run_directory",
-    "load_results",
-    "load_sweep",
-    "read_summaries",
     "recorded_plan",
-    "run_directories",
     "run_one",
     "run_sweep",
 ]

@@ -19,18 +19,14 @@ from palpate.cli.watching import add_view_options
 from palpate.explore.errors import ConfigurationError, StorageError, WorkerLost
 from palpate.explore.runs.journal import RunDirectory
 from palpate.explore.runs.lock import DirectoryLock
-from palpate.explore.sweeps.experiment import (
-    EpisodeSummary,
-    StaleEpisodes,
-    SweepPlan,
-    SweepResult,
-    SweepStart,
+from palpate.explore.sweeps.experiment import StaleEpisodes, SweepPlan, SweepStart, run_sweep
+from palpate.explore.sweeps.reading import (
     episode_directory,
     example_results,
     load_results,
     run_directories,
-    run_sweep,
 )
+from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 from palpate.explore.views.live import Viewer, open_viewer
 from palpate.explore.views.report import checkpoint_table, summary_table, time_table
 

@@ -31,7 +31,7 @@ from palpate.explore.errors import ConfigurationError, StorageError
 from palpate.explore.runs.journal import RunDirectory
 from palpate.explore.runs.lock import DirectoryLock
 from palpate.explore.runs.results import EpisodeResult
-from palpate.explore.sweeps.experiment import EpisodeSummary, SweepResult
+from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 from palpate.explore.views.operator import OperatorStop
 from palpate.explore.views.report import checkpoint_table, summary_table
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from palpate.explore.method.settings import EpisodeSettings
 from palpate.explore.playback import replay_run
 from palpate.explore.runs.journal import RunDirectory
-from palpate.explore.sweeps.experiment import run_directories
+from palpate.explore.sweeps.reading import run_directories
 from palpate.explore.views.live import Viewer, open_viewer
 
 __all__ = ["add_view", "replay_into"]

@@ -35,7 +35,7 @@ def test_one_policy_is_recorded_in_its_own_folder_as_two_are(tmp_path, capsys):
     assert f"proposed: 6 presses -> {tmp_path / 'one' / 'proposed'}" in out
     status, out, err = _run(capsys, "report", str(tmp_path / "one"), "--no-figures")
     assert status == 0 and "1 episode over 1 configuration\n" in out
-    from palpate.explore.sweeps.experiment import load_results
+    from palpate.explore.sweeps.reading import load_results
 
     assert [s.configuration for s in load_results(tmp_path / "one").summaries] == ["c02"]
 

@@ -14,13 +14,14 @@ import pytest
 from palpate.assets import asset_path
 from palpate.explore.episode import run_episode
 from palpate.explore.errors import ConfigurationError, DataError, WorkspaceError
+from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.policies import RandomPolicy
 from palpate.explore.method.settings import Budget, EpisodeSettings
 from palpate.explore.offline.raster import raster_points, record_raster
 from palpate.explore.offline.replay import ReplayDistanceError, ReplayFactory, ReplayRig
 from palpate.explore.rig import Workspace
 from palpate.explore.runs.journal import RunDirectory
-from palpate.explore.sweeps.experiment import PolicySpec, SweepPlan, run_sweep
+from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
 from tests.explore.analytic_rig import DiscRig, hole
 
 AREA = Workspace(40.0, 80.0, 20.0, 50.0)

@@ -5,7 +5,7 @@ import pytest
 from scipy import stats
 
 from palpate.explore.sweeps.compare import at_mark, compare, felt_within, presses_to_recall
-from palpate.explore.sweeps.experiment import EpisodeSummary, SweepResult
+from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 
 
 def _summary(policy, configuration, seed, ap, recall=None, groups=2, first_felt=(0, 3)):

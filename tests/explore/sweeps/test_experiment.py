@@ -8,15 +8,12 @@ import numpy as np
 import pytest
 
 from palpate.explore import ConfigurationError
+from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.settings import Budget, EpisodeSettings
-from palpate.explore.sweeps.experiment import (
-    EpisodeSummary,
-    PolicySpec,
-    SweepPlan,
-    load_sweep,
-    read_summaries,
-    run_sweep,
-)
+from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+from palpate.explore.sweeps.reading import load_sweep
+from palpate.explore.sweeps.summaries import EpisodeSummary
+from palpate.explore.sweeps.sweep_files import read_summaries
 from palpate.explore.views.report import checkpoint_table, summary_table, time_table
 from tests.explore.analytic_rig import disc_rig_factory
 

@@ -15,16 +15,10 @@ import pytest
 
 from palpate.explore import ConfigurationError, DataError
 from palpate.explore.errors import WorkerLost
+from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.settings import Budget, EpisodeSettings
-from palpate.explore.sweeps.experiment import (
-    PolicySpec,
-    StaleEpisodes,
-    SweepPlan,
-    read_summaries,
-    recorded_plan,
-    run_sweep,
-)
-from palpate.explore.sweeps.sweep_files import read_manifest
+from palpate.explore.sweeps.experiment import StaleEpisodes, SweepPlan, recorded_plan, run_sweep
+from palpate.explore.sweeps.sweep_files import read_manifest, read_summaries
 from tests.explore.analytic_rig import disc_rig_factory
 
 SETTINGS = EpisodeSettings(metric_step_mm=1.0, save_images=False)

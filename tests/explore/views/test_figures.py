@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 
 from palpate.explore import ConfigurationError
+from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.settings import Budget, EpisodeSettings
 from palpate.explore.runs.results import load_result
-from palpate.explore.sweeps.experiment import PolicySpec, SweepPlan, SweepResult, run_sweep
+from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+from palpate.explore.sweeps.summaries import SweepResult
 from palpate.explore.views.figure_maps import draw_maps, draw_topography
 from palpate.explore.views.figures import (
     draw_cross_entropy,
@@ -162,7 +164,7 @@ def test_a_policy_no_better_than_no_information_is_flagged_in_the_figures(sweep)
 
 
 def test_fig5b_tells_the_policies_apart_without_colour(sweep):
-    from palpate.explore.sweeps.experiment import SweepResult
+    from palpate.explore.sweeps.summaries import SweepResult
 
     axes = draw_uncertainty(sweep).axes[0]
     markers = {line.get_label().split()[0]: line.get_marker() for line in axes.get_lines()}

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from palpate.explore.sweeps.experiment import EpisodeSummary, SweepResult
+from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 from palpate.explore.views.report import checkpoint_table, summary_table
 
 
