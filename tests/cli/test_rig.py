@@ -95,7 +95,7 @@ def test_a_whole_episode_and_an_interrupted_one_resumed(tmp_path, capsys, config
 
 def test_interrupt_says_how_to_continue(tmp_path, capsys, config, monkeypatch):
     def interrupted(*args, **kwargs):
-        RunDirectory.create(kwargs["run_dir"], {})  # the run has begun when Ctrl-C comes
+        kwargs["run_dir"].start({})  # the CLI's handle: the run has begun when Ctrl-C comes
         raise KeyboardInterrupt
 
     monkeypatch.setattr(palpate.cli.rig, "run_episode", interrupted)
