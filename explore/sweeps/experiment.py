@@ -24,45 +24,20 @@ from palpate.explore.runs.journal import RunDirectory, differences
 from palpate.explore.runs.results import StepRecord
 from palpate.explore.seeding import check_seed
 from palpate.explore.sweeps.executors import CONNECT_TIMEOUT_S, ENGINES, Engine, open_engine
-from palpate.explore.sweeps.reading import (
-    episode_directory,
-    example_results,
-    is_run_directory,
-    load_results,
-    load_sweep,
-    run_directories,
-)
 from palpate.explore.sweeps.summaries import (
     IDENTITY_NAMES,
-    SERIES,
-    STAGES,
     EpisodeSpec,
     EpisodeSummary,
     RigFactory,
     SweepResult,
 )
-from palpate.explore.sweeps.sweep_files import SweepDirectory, read_summaries
+from palpate.explore.sweeps.sweep_files import SweepDirectory
 
 __all__ = [
-    "ENGINES",
-    "SERIES",
-    "STAGES",
-    "EpisodeSpec",
-    "EpisodeSummary",
-    "PolicySpec",
-    "RigFactory",
     "StaleEpisodes",
     "SweepPlan",
-    "SweepResult",
     "SweepStart",
-    "episode_directory",
-    "example_results",
-    "is_run_directory",
-    "load_results",
-    "load_sweep",
-    "read_summaries",
     "recorded_plan",
-    "run_directories",
     "run_one",
     "run_sweep",
 ]
@@ -205,7 +180,7 @@ def run_one(
 ) -> EpisodeSummary:
     """Run (or resume) one episode into ``run_dir`` and summarize it; the task every engine runs."""
     run = RunDirectory(run_dir)
-    resume = RunDirectory.holds_run(run_dir)
+    resume = RunDirectory.holds_run(run.path)
     if not resume:
         run.write_origin({"identity": spec.identity()})
     started = time.perf_counter()
@@ -216,7 +191,7 @@ def run_one(
             seed=spec.seed,
             budget=spec.budget,
             settings=spec.settings,
-            run_dir=run_dir,
+            run_dir=run,
             on_step=on_step,
             resume=resume,
         )
