@@ -11,8 +11,22 @@ from dataclasses import dataclass, fields, replace
 
 from palpate.explore.errors import ConfigurationError
 from palpate.explore.method.footprint import Footprint
+from palpate.sim.calibration import (
+    CALIBRATIONS,
+    CONTACT_CONSTANTS,
+    DEFAULT_CALIBRATION,
+    PAPER,
+    calibration,
+)
 
-__all__ = ["FOOTPRINT_DEPTHS_MM", "RELIEF_MODES", "RENDERERS", "SensorParams", "measured_footprint"]
+__all__ = [
+    "FOOTPRINT_DEPTHS_MM",
+    "RELIEF_MODES",
+    "RENDERERS",
+    "SensorParams",
+    "footprint_depths_mm",
+    "measured_footprint",
+]
 
 RELIEF_MODES = ("cache", "direct")
 RENDERERS = ("auto", "rangefinder", "opengl")
@@ -48,6 +62,13 @@ class SensorParams:
             and with the relief cache OpenGL only saves about a second of cache building.
         depth_supersample: Depth-pass rays per contact pixel along each axis; above 1 the
             relief is rendered finer and area-averaged onto the contact grid.
+        calibration: The named set of contact constants (`sim.calibration.CALIBRATIONS`) the
+            seven constants below come from: ``"paper"`` (the default, tuned to the paper's
+            figures) or ``"reference"`` (fitted to the reference press). While the seven are
+            exactly some calibration's, they are set to the named one's (so
+            ``SensorParams(calibration="reference")`` and ``replace(p, calibration="paper")``
+            do what they say); a constant given otherwise is kept, a variation of the named
+            calibration.
         foam_plateau_kpa: Foam plateau (collapse) stress, kPa.
         foam_modulus_mpa: Foam initial slope (Young's modulus), MPa.
         foam_densification_strain: Compressive strain where the foam starts to densify.
@@ -77,13 +98,14 @@ class SensorParams:
     relief: str = "cache"
     renderer: str = "rangefinder"
     depth_supersample: int = 1
-    foam_plateau_kpa: float = 15.0
-    foam_modulus_mpa: float = 0.5
-    foam_densification_strain: float = 0.95
-    foam_densification_mpa: float = 1.5
-    gel_modulus_mpa: float = 0.15
-    gel_thickness_mm: float = 5.0
-    spread_mm: float = 1.5
+    calibration: str = DEFAULT_CALIBRATION
+    foam_plateau_kpa: float = PAPER.foam_plateau_kpa
+    foam_modulus_mpa: float = PAPER.foam_modulus_mpa
+    foam_densification_strain: float = PAPER.foam_densification_strain
+    foam_densification_mpa: float = PAPER.foam_densification_mpa
+    gel_modulus_mpa: float = PAPER.gel_modulus_mpa
+    gel_thickness_mm: float = PAPER.gel_thickness_mm
+    spread_mm: float = PAPER.spread_mm
     noise_mm: float = 0.3
     noise_correlation_mm: float = 1.0
     quantization_mm: float = 0.0
@@ -100,12 +122,21 @@ class SensorParams:
                 _check_int(spec.name, value)
             elif spec.type == "float":
                 _check_float(spec.name, value, signed=spec.name in _SIGNED)
+        self._apply_calibration()
         for name, choices in (("relief", RELIEF_MODES), ("renderer", RENDERERS)):
             if getattr(self, name) not in choices:
                 raise ConfigurationError(
                     f"{name} must be one of {choices}, got {getattr(self, name)!r}", key=name
                 )
         self._check_ranges()
+
+    def _apply_calibration(self) -> None:
+        named = calibration(self.calibration).constants()
+        current = {name: getattr(self, name) for name in CONTACT_CONSTANTS}
+        presets = [c.constants() for c in CALIBRATIONS.values()]
+        if current != named and current in presets:
+            for name, value in named.items():
+                object.__setattr__(self, name, value)  # frozen: set once, while initialising
 
     def _check_ranges(self) -> None:
         positive = ("mm_per_px", "dome_radius_mm", "foam_modulus_mpa", "foam_densification_mpa")
@@ -189,33 +220,51 @@ def _check_float(name: str, value: object, signed: bool = False) -> None:
         raise ConfigurationError(f"{name} must be {kind} number, got {value!r}", key=name)
 
 
-# The default sensor's footprint, measured by benchmarks/footprint.py (results/footprint.json):
-# presses felt a lone bead (of 96 per offset: 32 noise seeds x 3 directions) at offsets
-# 0, 0.5, ..., 10 mm from the press axis, by press depth (mm). Below 11 mm the sensor barely feels
-# a bead; the paper's 12 mm press feels one out to about 5 mm for sure and 6.8 mm half the time.
+# Each calibration's footprint, measured by benchmarks/footprint.py (results/footprint.json,
+# results/footprint_reference.json): presses felt a lone bead (of 96 per offset: 32 noise seeds x
+# 3 directions) at offsets 0, 0.5, ..., 10 mm from the press axis, by press depth (mm). Paper:
+# below 11 mm the sensor barely feels a bead; its 12 mm press feels one out to about 5 mm for sure
+# and 6.8 mm half the time.
 _FOOTPRINT_PRESSES = 96
 _FOOTPRINT_STEP_MM = 0.5
-_FOOTPRINT_FELT: dict[float, tuple[int, ...]] = {
-    8.0: (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0),
-    10.0: (1, 4, 3, 3, 1, 2, 0, 0, 0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 0),
-    11.0: (85, 81, 82, 75, 69, 74, 53, 44, 35, 20, 17, 7, 2, 2, 1, 0, 0, 0, 0, 0, 0),
-    12.0: (96, 96, 96, 95, 96, 96, 96, 96, 95, 94, 92, 86, 75, 58, 41, 19, 12, 0, 0, 0, 0),
-    12.5: (96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 95, 91, 86, 69, 46, 17, 6, 3, 0),
+_FOOTPRINT_FELT: dict[str, dict[float, tuple[int, ...]]] = {
+    "paper": {
+        8.0: (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0),
+        10.0: (1, 4, 3, 3, 1, 2, 0, 0, 0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 0),
+        11.0: (85, 81, 82, 75, 69, 74, 53, 44, 35, 20, 17, 7, 2, 2, 1, 0, 0, 0, 0, 0, 0),
+        12.0: (96, 96, 96, 95, 96, 96, 96, 96, 95, 94, 92, 86, 75, 58, 41, 19, 12, 0, 0, 0, 0),
+        12.5: (96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 95, 91, 86, 69, 46, 17, 6, 3, 0),
+    },
 }
-FOOTPRINT_DEPTHS_MM = tuple(_FOOTPRINT_FELT)
+FOOTPRINT_DEPTHS_MM = tuple(_FOOTPRINT_FELT[DEFAULT_CALIBRATION])
 
 
-def measured_footprint(press_depth_mm: float = 12.0) -> Footprint:
-    """The default sensor's measured footprint at a press depth it was measured at (`Footprint`).
+def footprint_depths_mm(calibration_name: str = DEFAULT_CALIBRATION) -> tuple[float, ...]:
+    """The press depths a calibration's footprint was measured at, mm."""
+    calibration(calibration_name)  # an unknown name is refused as such
+    return tuple(_FOOTPRINT_FELT.get(calibration_name, {}))
+
+
+def measured_footprint(
+    press_depth_mm: float = 12.0, calibration_name: str = DEFAULT_CALIBRATION
+) -> Footprint:
+    """A calibration's measured footprint at a press depth it was measured at (`Footprint`).
+
+    Args:
+        press_depth_mm: The press depth, mm.
+        calibration_name: The sensor's `SensorParams.calibration` (default ``paper``).
 
     Raises:
-        ConfigurationError: No measurement at that depth (the message lists the ones there are).
+        ConfigurationError: An unknown calibration, or no measurement at that depth (the message
+            lists the depths there are).
     """
-    felt = _FOOTPRINT_FELT.get(float(press_depth_mm))
+    depths = footprint_depths_mm(calibration_name)
+    felt = _FOOTPRINT_FELT.get(calibration_name, {}).get(float(press_depth_mm))
     if felt is None:
         raise ConfigurationError(
-            f"no footprint measured at a {press_depth_mm:g} mm press; measured at "
-            f"{', '.join(f'{d:g}' for d in FOOTPRINT_DEPTHS_MM)} mm (benchmarks/footprint.py)"
+            f"no footprint of the {calibration_name} calibration measured at a "
+            f"{press_depth_mm:g} mm press; measured at "
+            f"{', '.join(f'{d:g}' for d in depths) or 'no depth'} mm (benchmarks/footprint.py)"
         )
     offsets = [k * _FOOTPRINT_STEP_MM for k in range(len(felt))]
     return Footprint.from_counts(offsets, felt, [_FOOTPRINT_PRESSES] * len(felt), press_depth_mm)

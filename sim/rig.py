@@ -7,8 +7,9 @@ exactly, and two plates pressed under one seed are independent samples.
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict
+from functools import partial
 from os import PathLike
 from typing import TYPE_CHECKING, Any
 
@@ -17,6 +18,8 @@ import numpy as np
 from palpate.explore.errors import RigError
 from palpate.explore.rig import Grid, GroundTruth, ObjectRegion, RigBase, Touch, Workspace
 from palpate.explore.seeding import check_seed
+from palpate.sim.calibration import DEFAULT_CALIBRATION
+from palpate.sim.calibration import calibration as check_calibration
 from palpate.sim.geometry import PlateGeometry
 from palpate.sim.params import SensorParams
 from palpate.sim.plate import BeadConfiguration
@@ -25,7 +28,7 @@ from palpate.sim.sensor import DenseTact
 if TYPE_CHECKING:
     from palpate.explore.sweeps.summaries import EpisodeSpec
 
-__all__ = ["SimRig", "configuration_key", "press_generator", "sim_rig"]
+__all__ = ["SimRig", "calibrated_rig", "configuration_key", "press_generator", "sim_rig"]
 
 _POSITION_KEY_PER_MM = 1000  # press positions seed the noise at micrometre resolution
 
@@ -149,12 +152,14 @@ class SimRig(RigBase):
             "seed": self.seed,
             "configuration": self.configuration.to_text(),
             "plate": asdict(self.plate),
-            "sensor": asdict(self.sensor),
+            "sensor": _sensor_identity(self.sensor),
             # The two depth passes agree to about 0.02 mm, not bit for bit.
             "renderer": self.device.renderer,
         }
         return {
             "rig": "SimRig",
+            # Which contact constants made the touches (`sim.calibration`).
+            "calibration": self.sensor.calibration,
             "beads": self.configuration.count,
             "workspace": asdict(self.workspace),
             # What must match for a resumed run to reproduce the same touches.
@@ -168,7 +173,31 @@ class SimRig(RigBase):
         self._device = None
 
 
-def sim_rig(spec: EpisodeSpec) -> SimRig:
+def _sensor_identity(sensor: SensorParams) -> dict[str, Any]:
+    """The sensor's fields, without the default calibration's name.
+
+    Runs recorded before there was a choice carry no name (their constants are there), and must
+    still resume.
+    """
+    fields = asdict(sensor)
+    if fields["calibration"] == DEFAULT_CALIBRATION:
+        del fields["calibration"]
+    return fields
+
+
+def calibrated_rig(calibration: str = DEFAULT_CALIBRATION) -> Callable[[EpisodeSpec], SimRig]:
+    """`sim_rig` under a foam calibration (a picklable rig factory for `run_sweep`).
+
+    Raises:
+        ConfigurationError: An unknown calibration.
+    """
+    check_calibration(calibration)
+    if calibration == DEFAULT_CALIBRATION:
+        return sim_rig
+    return partial(sim_rig, calibration=calibration)
+
+
+def sim_rig(spec: EpisodeSpec, calibration: str = DEFAULT_CALIBRATION) -> SimRig:
     """The rig of a simulated sweep's episode: its plate text and seed (picklable for workers).
 
     A sweep runs a configuration's episodes one after the other (every policy, every seed), so
@@ -177,7 +206,7 @@ def sim_rig(spec: EpisodeSpec) -> SimRig:
     configuration only, so the touches are the same as with a sensor of the rig's own.
     """
     configuration = BeadConfiguration.parse(spec.plate, path=spec.configuration)
-    plate, sensor = PlateGeometry(), SensorParams()
+    plate, sensor = PlateGeometry(), SensorParams(calibration=calibration)
     key = (spec.plate, sensor)
     if _SHARED.get("key") != key:
         old = _SHARED.pop("device", None)
@@ -185,7 +214,7 @@ def sim_rig(spec: EpisodeSpec) -> SimRig:
             old.close()
         _SHARED["device"] = DenseTact(configuration, plate, sensor, plate.workspace())
         _SHARED["key"] = key
-    return SimRig(configuration, seed=spec.seed, device=_SHARED["device"])
+    return SimRig(configuration, seed=spec.seed, sensor=sensor, device=_SHARED["device"])
 
 
 # One sensor per worker process, kept between the episodes of one configuration (see sim_rig).

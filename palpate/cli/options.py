@@ -27,9 +27,11 @@ __all__ = [
     "EpisodeRequest",
     "Progress",
     "add_episode_options",
+    "add_foam_option",
     "add_repress_option",
     "configuration_path",
     "episode_request",
+    "foam_calibration",
     "plural",
     "policy_spec",
     "recorded_presses",
@@ -91,6 +93,30 @@ def add_episode_options(parser: argparse.ArgumentParser, seed: bool = True) -> N
         default=None,
         help="keep --theta instead of fitting it to the marginal likelihood at every press",
     )
+
+
+def add_foam_option(parser: argparse.ArgumentParser) -> None:
+    """``--foam``: the simulated sensor's contact calibration (`palpate.sim.calibration`)."""
+    parser.add_argument(
+        "--foam",
+        metavar="NAME",
+        help="the testbed foam's calibration: paper (default; tuned to the paper's figures) or "
+        "reference (fitted to the finite-element reference press, a wider footprint)",
+    )
+
+
+def foam_calibration(args: argparse.Namespace, recorded: str | None = None) -> str:
+    """The calibration ``--foam`` names (else ``recorded``, else the default), checked.
+
+    Raises:
+        ConfigurationError: An unknown name, or one that disagrees with ``recorded``.
+    """
+    from palpate.sim.calibration import CALIBRATIONS, DEFAULT_CALIBRATION
+
+    given = getattr(args, "foam", None)
+    if given is not None and given not in CALIBRATIONS:
+        raise ConfigurationError(f"--foam takes {' or '.join(CALIBRATIONS)}, got {given!r}")
+    return given or recorded or DEFAULT_CALIBRATION
 
 
 def _option(args: argparse.Namespace, name: str) -> Any:

@@ -16,9 +16,11 @@ from palpate.cli.options import (
     EpisodeRequest,
     Progress,
     add_episode_options,
+    add_foam_option,
     add_repress_option,
     configuration_path,
     episode_request,
+    foam_calibration,
     plural,
     refuse_disagreements,
     refuse_gap,
@@ -66,6 +68,7 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--no-images", action="store_true", help="do not store depth images")
     add_repress_option(run)
     add_episode_options(run)
+    add_foam_option(run)
     add_view_options(run)
     add_ask_option(run)
     run.set_defaults(handler=_run)
@@ -78,6 +81,7 @@ class _Plan:
     name: str
     plate: str
     runs: dict[str, tuple[Path, EpisodeRequest]]
+    foam: str
 
 
 def _names(text: str) -> list[str]:
@@ -93,6 +97,7 @@ def _names(text: str) -> list[str]:
 def _fresh(args: argparse.Namespace, out: Path) -> _Plan:
     from palpate.sim.plate import BeadConfiguration
 
+    foam = foam_calibration(args)
     path = configuration_path(args.config or _DEFAULT_CONFIG)
     plate = BeadConfiguration.read(path).to_text()
     runs = {}
@@ -104,7 +109,7 @@ def _fresh(args: argparse.Namespace, out: Path) -> _Plan:
             raise ConfigurationError(
                 f"{run_dir} already holds a run; resume it (--resume) or choose another --out"
             )
-    return _Plan(path.stem, plate, runs)
+    return _Plan(path.stem, plate, runs, foam)
 
 
 def _begin(plan: _Plan) -> None:
@@ -116,6 +121,7 @@ def _begin(plan: _Plan) -> None:
                 "plate": plan.plate,
                 "request": request.to_json(),
                 "order": order,  # the tables list the policies in the order asked
+                "foam": plan.foam,
             }
             RunDirectory(run_dir).write_origin(origin)
 
@@ -141,7 +147,10 @@ def _recorded(args: argparse.Namespace, out: Path) -> _Plan:
             request = EpisodeRequest.from_json(recorded, not args.no_images, where)
         runs[request.policy.key] = (run_dir, request)
     name, plate = _recorded_plate(dirs)
+    foam = _recorded_foam(dirs)
     extra = []
+    if foam_calibration(args, foam) != foam:
+        extra.append(f"--foam {foam}")
     if args.policy is not None and sorted(_names(args.policy)) != sorted(runs):
         extra.append(f"--policy {','.join(runs)}")
     if args.config is not None and _plate_of(args.config) != plate:
@@ -150,7 +159,7 @@ def _recorded(args: argparse.Namespace, out: Path) -> _Plan:
     refuse_disagreements(args, first, str(out), "resume", extra)
     for run_dir, _ in runs.values():
         refuse_gap(run_dir, args.repress)
-    return _Plan(name, plate, runs)
+    return _Plan(name, plate, runs, foam)
 
 
 def _origin(run_dir: Path) -> dict:
@@ -180,6 +189,18 @@ def _recorded_plate(dirs: list[Path]) -> tuple[str, str]:
         if BeadConfiguration.read(path).to_text() == text:
             return path.stem, text
     return f"the plate of {dirs[0].name}", text
+
+
+def _recorded_foam(dirs: list[Path]) -> str:
+    """The foam calibration the runs were recorded with (``paper`` before there was a choice)."""
+    for run_dir in dirs:
+        if RunDirectory.holds_run(run_dir):
+            recorded = RunDirectory.open(run_dir).config.get("rig", {}).get("calibration")
+        else:
+            recorded = _origin(run_dir).get("foam")
+        if isinstance(recorded, str):
+            return recorded
+    return foam_calibration(argparse.Namespace())
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -212,11 +233,12 @@ def _run_plan(args: argparse.Namespace, out: Path, plan: _Plan) -> int:
     print(
         f"{plan.name}: {plural(configuration.count, 'bead')}; seed {first.seed}; "
         f"budget {budget.prior}+{budget.exploration}+{budget.mapping}; runs in {out}"
+        + ("" if plan.foam == foam_calibration(argparse.Namespace()) else f"; foam {plan.foam}")
     )
     summaries = []
     try:
         for name, (run_dir, request) in plan.runs.items():
-            result, wall_s = _episode(args, configuration, request, name, run_dir, watch)
+            result, wall_s = _episode(args, configuration, request, name, run_dir, watch, plan.foam)
             summary = EpisodeSummary.from_result(result, name, plan.name, name, wall_s)
             summaries.append(summary)
             print(f"{name}: {plural(len(result.steps), 'press')} -> {run_dir}")
@@ -244,15 +266,16 @@ def _episode(
     name: str,
     run_dir: Path,
     watch: Watch,
+    foam: str,
 ) -> tuple[EpisodeResult, float]:
     """Run (or resume) one policy's episode with its progress bar; its result and wall time, s."""
-    from palpate.sim import SimRig
+    from palpate.sim import SensorParams, SimRig
 
     progress = Progress(request.budget.total, name)
     started = time.perf_counter()
     observers = watch.observers(name, run_dir, request.settings)
     try:
-        with SimRig(configuration, seed=request.seed) as rig:
+        with SimRig(configuration, seed=request.seed, sensor=SensorParams(calibration=foam)) as rig:
             result = run_episode(
                 rig,
                 watch.policy(request.policy.build(), name, run_dir),
