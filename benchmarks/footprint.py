@@ -6,6 +6,10 @@ diagonal, at several press depths and noise seeds; and presses on bare foam for 
 false-positive rate. Writes benchmarks/results/footprint.json and benchmarks/figures/footprint.png.
 
     nice -n 10 .venv/bin/python benchmarks/footprint.py [--seeds 32] [--depths 8,10,11,12,12.5]
+        [--foam paper|reference]
+
+``--foam`` measures another calibration of the contact model (`palpate.sim.calibration`); its
+results go to footprint_NAME.json and footprint_NAME.png unless --out and --figure say otherwise.
 
 The foam is 12.7 mm thick, so no press goes deeper than 12.7 mm (`PlateGeometry` refuses it).
 """
@@ -28,6 +32,7 @@ import numpy as np
 from palpate.explore.method.footprint import Footprint, estimate_footprint, wilson_interval
 from palpate.explore.method.perception import PerceptionParams, perceive
 from palpate.explore.rig import Touch
+from palpate.sim.calibration import DEFAULT_CALIBRATION
 from palpate.sim.geometry import PlateGeometry
 from palpate.sim.params import SensorParams
 from palpate.sim.plate import BeadConfiguration
@@ -85,9 +90,10 @@ def press_series(
     plate: PlateGeometry,
     seeds: Sequence[int],
     params: PerceptionParams,
+    sensor: SensorParams | None = None,
 ) -> list[Press]:
     """Every (direction, offset, seed) press around the target bead of ``configuration``."""
-    sensor = SensorParams()
+    sensor = sensor or SensorParams()
     device = DenseTact(configuration, plate, sensor, plate.workspace())
     ((bx, by),) = plate.hole_centres_mm(np.array([TARGET[0]]), np.array([TARGET[1]]))
     bead = (float(bx), float(by))
@@ -125,11 +131,15 @@ def press_series(
 
 
 def false_positives(
-    plate: PlateGeometry, seeds: Sequence[int], per_seed: int, params: PerceptionParams
+    plate: PlateGeometry,
+    seeds: Sequence[int],
+    per_seed: int,
+    params: PerceptionParams,
+    sensor: SensorParams | None = None,
 ) -> dict:
     """Presses on bare foam at seeded uniform points: how many report a cluster."""
     empty = BeadConfiguration.empty(plate)
-    sensor = SensorParams()
+    sensor = sensor or SensorParams()
     device = DenseTact(empty, plate, sensor, plate.workspace())
     workspace = plate.workspace()
     positives = presses = 0
@@ -191,12 +201,17 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=32, help="noise seeds per offset (32)")
     parser.add_argument("--depths", default="8,10,11,12,12.5", help="press depths, mm")
     parser.add_argument("--foam-presses", type=int, default=40, help="bare-foam presses per seed")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    parser.add_argument("--figure", type=Path, default=DEFAULT_FIGURE)
+    parser.add_argument("--foam", default=DEFAULT_CALIBRATION, help="contact calibration (paper)")
+    parser.add_argument("--out", type=Path, help="results (default footprint[_FOAM].json)")
+    parser.add_argument("--figure", type=Path, help="figure (default footprint[_FOAM].png)")
     parser.add_argument(
         "--replot", action="store_true", help="redraw the figure from --out, pressing nothing"
     )
     args = parser.parse_args()
+    sensor = SensorParams(calibration=args.foam)
+    suffix = "" if args.foam == DEFAULT_CALIBRATION else f"_{args.foam}"
+    args.out = args.out or DEFAULT_OUT.with_name(f"footprint{suffix}.json")
+    args.figure = args.figure or DEFAULT_FIGURE.with_name(f"footprint{suffix}.png")
     if args.replot:
         figure(json.loads(args.out.read_text()), args.figure)
         return
@@ -208,7 +223,9 @@ def main() -> None:
     started = time.perf_counter()
     results: dict = {
         "perception": {"eps_mm": params.eps_mm, "min_area_mm2": params.min_area_mm2},
-        "sensor": "SensorParams() defaults",
+        "sensor": "SensorParams() defaults"
+        if args.foam == DEFAULT_CALIBRATION
+        else f"SensorParams(calibration={args.foam!r})",
         "seeds": args.seeds,
         "offsets_mm": offsets().tolist(),
         "directions": list(DIRECTIONS),
@@ -220,9 +237,9 @@ def main() -> None:
         plate = replace(PlateGeometry(), press_depth_mm=depth)
         print(f"press depth {depth:g} mm ...", file=sys.stderr)
         row = {
-            "lone": summarize(press_series(lone, plate, seeds, params), depth),
-            "neighbours": summarize(press_series(group, plate, seeds, params), depth),
-            "bare_foam": false_positives(plate, seeds, args.foam_presses, params),
+            "lone": summarize(press_series(lone, plate, seeds, params, sensor), depth),
+            "neighbours": summarize(press_series(group, plate, seeds, params, sensor), depth),
+            "bare_foam": false_positives(plate, seeds, args.foam_presses, params, sensor),
         }
         results["depths"][f"{depth:g}"] = row
     results["wall_s"] = time.perf_counter() - started

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from common import commit, write_generated
 from fidelity import centre_of, configuration, summary, testbed_materials
 from scipy.optimize import least_squares
 
@@ -32,6 +33,7 @@ from palpate.sim.sensor import DenseTact
 ROOT = Path(__file__).resolve().parents[1]
 CACHE = ROOT / "benchmarks" / "results" / "recalibrate_reference.json"
 OUT = ROOT / "benchmarks" / "results" / "recalibrate.json"
+FIGURE = ROOT / "benchmarks" / "figures" / "fidelity_calibrations.png"
 OFFSETS_MM = np.arange(0.0, 10.25, 0.5)
 DEPTHS_MM = (8.0, 10.0, 11.0, 12.5)  # checked, not fitted
 PROFILE_HALF_MM = 12.0  # the profile is compared within 12 mm of the axis (as fidelity.py)
@@ -215,6 +217,7 @@ def compare(
                 "felt": [la["felt"], rb["felt"]],
                 "centroid_error_mm": [la["centroid_error_mm"], rb["centroid_error_mm"]],
                 "profile_rms_mm": rms,
+                "profile_mm": [la["profile_mm"], rb["profile_mm"]],
             }
         )
     return rows
@@ -284,12 +287,209 @@ def literature_check(sensor: SensorParams) -> dict:
     return {"rows": rows, "detection_mm": det}
 
 
+def _footprint_curve(name: str) -> tuple[list[float], list[float]] | None:
+    """P(felt | offset) of a calibration at 12 mm from benchmarks/footprint.py's results."""
+    path = (
+        ROOT
+        / "benchmarks"
+        / "results"
+        / ("footprint.json" if name == "paper" else f"footprint_{name}.json")
+    )
+    if not path.exists():
+        return None
+    lone = json.loads(path.read_text())["depths"]["12"]["lone"]["footprint"]
+    return lone["offsets_mm"], [f / n for f, n in zip(lone["felt"], lone["presses"], strict=True)]
+
+
+def figure(results: dict, path: Path) -> None:
+    """Peak against offset for both calibrations and the reference; P(felt | offset) beside."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 4), layout="constrained")
+    FigureCanvasAgg(fig)
+    peaks, felt = fig.subplots(1, 2)
+    cals = results["calibrations"]
+    offs = [r for r in cals["paper"]["rows"] if r["press"].startswith("offset")]
+    offs = [r for r in offs if r["depth_mm"] == 12.0]
+    d = np.array([float(r["press"].split()[1]) for r in offs])
+    curves = {f"layered, {name}": (d, cal["rows"], 0) for name, cal in cals.items()}
+    curves["reference press, testbed constants"] = (d, cals["paper"]["rows"], 1)
+    for k, (label, (x, rows, side)) in enumerate(curves.items()):
+        rows = [r for r in rows if r["press"].startswith("offset") and r["depth_mm"] == 12.0]
+        y = np.array([r["peak_mm"][side] for r in rows])
+        on = np.array([r["felt"][side] for r in rows])
+        peaks.plot(x, y, color=f"C{k}", label=label)
+        peaks.scatter(x[on], y[on], marker="s", s=18, color=f"C{k}")
+    lit = [r for r in cals["paper"]["literature"]["rows"] if r["press"].startswith("offset")]
+    x = np.array([float(r["press"].split()[1]) for r in lit])
+    y = np.array([r["peak_mm"][1] for r in lit])
+    on = np.array([r["felt"][1] for r in lit])
+    peaks.plot(x, y, color="C3", ls="--", label="reference press, literature materials")
+    peaks.scatter(x[on], y[on], marker="s", s=18, color="C3")
+    peaks.axhline(1.55, color="0.5", lw=0.6, ls=":", label="eps 1.55 mm")
+    peaks.set(xlabel="bead offset from the axis, mm", ylabel="peak deformation, mm (squares: felt)")
+    peaks.set_title("Noise-free presses, 12 mm", fontsize=9)
+    peaks.legend(fontsize=7)
+    for k, name in enumerate(cals):
+        curve = _footprint_curve(name)
+        if curve is not None:
+            felt.plot(*curve, color=f"C{k}", label=f"layered, {name} (noise, 96 presses each)")
+    for k, (label, rows) in enumerate(
+        (("reference press, testbed constants", cals["paper"]["rows"]),), start=len(cals)
+    ):
+        rows = [r for r in rows if r["press"].startswith("offset") and r["depth_mm"] == 12.0]
+        felt.step(d, [float(r["felt"][1]) for r in rows], where="mid", color=f"C{k}", label=label)
+    felt.step(x, on.astype(float), where="mid", color="C3", ls="--", label="reference, literature")
+    felt.axhline(0.95, color="0.5", lw=0.6, ls=":")
+    felt.set(xlabel="bead offset from the axis, mm", ylabel="P(felt)", ylim=(-0.03, 1.03))
+    felt.set_title("Detection: measured footprints and the reference's (noise-free)", fontsize=9)
+    felt.legend(fontsize=7)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def _pct(value: float) -> str:
+    return f"{100 * value:+.1f} %"
+
+
+def markdown(results: dict) -> list[str]:
+    """The section's tables: both calibrations against the reference, the fits, the depths."""
+    cals = results["calibrations"]
+    names = list(cals)
+    shown = (
+        "offset 0 mm",
+        "offset 4 mm",
+        "offset 6 mm",
+        "offset 7 mm",
+        "offset 8 mm",
+        "offset 9 mm",
+        "offset 10 mm",
+        "between two",
+        "between four",
+        "bare foam",
+    )
+    head = "| press (12 mm) | peak, mm: reference press / " + " / ".join(names)
+    head += " | profile RMS, mm: " + " / ".join(names) + " | felt: reference / "
+    head += " / ".join(names) + " |"
+    lines = [head, "|---|---|---|---|"]
+    by_name = {
+        n: {r["press"]: r for r in c["rows"] if r["depth_mm"] == 12.0} for n, c in cals.items()
+    }
+    for press in shown:
+        rows = [by_name[n][press] for n in names]
+        peaks = " / ".join(f"{r['peak_mm'][0]:.2f}" for r in rows)
+        rms = " / ".join(f"{r['profile_rms_mm']:.2f}" for r in rows)
+        felt = " / ".join("yes" if r["felt"][0] else "no" for r in rows)
+        ref = rows[0]
+        lines.append(
+            f"| {press} | {ref['peak_mm'][1]:.2f} / {peaks} | {rms} | "
+            f"{'yes' if ref['felt'][1] else 'no'} / {felt} |"
+        )
+    lines += ["", "| against the targets | " + " | ".join(names) + " |", "|---|---|---|"]
+    t = {n: cals[n]["targets"] for n in names}
+    lines += [
+        "| detection distance (0.5 mm steps; reference 8 mm), mm | "
+        + " | ".join(
+            f"{t[n]['detection_mm'][0]:g} ({t[n]['detection_error_mm']:+g})" for n in names
+        )
+        + " |",
+        "| worst peak error (target 15 %) | "
+        + " | ".join(
+            f"{_pct(t[n]['worst_peak_error'])} ({t[n]['worst_peak_press']})" for n in names
+        )
+        + " |",
+        "| worst profile RMS (target 0.3 mm), mm | "
+        + " | ".join(
+            f"{t[n]['worst_profile_rms_mm']:.2f} ({t[n]['worst_profile_press']})" for n in names
+        )
+        + " |",
+        "| mean profile RMS, mm | "
+        + " | ".join(f"{t[n]['mean_profile_rms_mm']:.2f}" for n in names)
+        + " |",
+        "| felt/not felt as the reference | "
+        + " | ".join(f"{t[n]['verdicts_agree']}/{t[n]['presses']}" for n in names)
+        + " |",
+        "| targets met (detection, peak, profile) | "
+        + " | ".join(", ".join("yes" if v else "no" for v in t[n]["met"].values()) for n in names)
+        + " |",
+    ]
+    lines += [
+        "",
+        "| constants freed (from the paper calibration) | fitted values | detection, "
+        "mm | worst peak | worst RMS, mm |",
+        "|---|---|---|---|---|",
+    ]
+    for entry in results["fits"]:
+        tt = entry["targets"]
+        start = (
+            ""
+            if entry["start"] == {n: getattr(SensorParams(), n) for n in entry["free"]}
+            else (" (another start)")
+        )
+        values = ", ".join(f"{n} {v:.3g}" for n, v in entry["values"].items())
+        lines.append(
+            f"| {', '.join(entry['free'])}{start} | {values} | {tt['detection_mm'][0]:g} | "
+            f"{_pct(tt['worst_peak_error'])} | {tt['worst_profile_rms_mm']:.2f} |"
+        )
+    lines += [
+        "",
+        "Not fitted, other press depths (peak, mm: reference press / "
+        + " / ".join(names)
+        + "; felt the same as the reference):",
+        "",
+        "| depth, mm | on the axis | 4 mm off | 8 mm off | bare foam |",
+        "|---|---|---|---|---|",
+    ]
+    for depth in DEPTHS_MM:
+        cells = []
+        for press in ("offset 0 mm", "offset 4 mm", "offset 8 mm", "bare foam"):
+            rows = [
+                next(r for r in cals[n]["rows"] if r["press"] == press and r["depth_mm"] == depth)
+                for n in names
+            ]
+            same = "/".join("=" if r["felt"][0] == r["felt"][1] else "x" for r in rows)
+            cells.append(
+                f"{rows[0]['peak_mm'][1]:.2f} / "
+                + " / ".join(f"{r['peak_mm'][0]:.2f}" for r in rows)
+                + f" ({same})"
+            )
+        lines.append(f"| {depth:g} | " + " | ".join(cells) + " |")
+    lit = {n: cals[n]["literature"]["detection_mm"] for n in names}
+    lines += [
+        "",
+        "Against the literature-materials reference (fidelity.json, 1 mm steps): detection "
+        + ", ".join(f"{n} {lit[n][0]:g} mm" for n in names)
+        + f" against {lit[names[0]][1]:g} mm (felt at every offset measured).",
+    ]
+    return lines
+
+
+def publish_results(results: dict, markdown_path: Path) -> None:
+    """The figure, and the generated tables in ``markdown_path``."""
+    figure(results, FIGURE)
+    lines = [
+        f"Written by `benchmarks/recalibrate.py` at commit `{commit()}`; figure "
+        f"`benchmarks/figures/{FIGURE.name}`.",
+        "",
+        *markdown(results),
+        "",
+        f"![fidelity_calibrations](benchmarks/figures/{FIGURE.name})",
+    ]
+    write_generated(markdown_path, "\n".join(lines), "benchmarks/recalibrate.py")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pitch", type=float, default=0.44, help="reference grid pitch, mm")
     parser.add_argument("--resolve", action="store_true", help="solve the reference again")
     parser.add_argument("--reference-only", action="store_true", help="only fill the cache")
+    parser.add_argument("--replot", action="store_true", help="figure and tables from --out")
+    parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
     args = parser.parse_args()
+    if args.replot:
+        publish_results(json.loads(OUT.read_text()), args.markdown)
+        return
     if args.resolve or not CACHE.exists():
         CACHE.write_text(json.dumps(solve_reference(args.pitch)) + "\n")
     cache = json.loads(CACHE.read_text())
@@ -327,6 +527,7 @@ def main() -> None:
         }
     results["elapsed_s"] = time.perf_counter() - started
     OUT.write_text(json.dumps(results, indent=1, default=float) + "\n")
+    publish_results(results, args.markdown)
     for entry in fits:
         t = entry["targets"]
         print(

@@ -220,11 +220,11 @@ def _check_float(name: str, value: object, signed: bool = False) -> None:
         raise ConfigurationError(f"{name} must be {kind} number, got {value!r}", key=name)
 
 
-# Each calibration's footprint, measured by benchmarks/footprint.py (results/footprint.json,
-# results/footprint_reference.json): presses felt a lone bead (of 96 per offset: 32 noise seeds x
-# 3 directions) at offsets 0, 0.5, ..., 10 mm from the press axis, by press depth (mm). Paper:
-# below 11 mm the sensor barely feels a bead; its 12 mm press feels one out to about 5 mm for sure
-# and 6.8 mm half the time.
+# Each calibration's footprint, measured by benchmarks/footprint.py (results/footprint.json;
+# with --foam reference, results/footprint_reference.json): presses felt a lone bead (of 96 per
+# offset: 32 noise seeds x 3 directions) at offsets 0, 0.5, ..., 10 mm from the press axis, by
+# press depth (mm). Paper: below 11 mm the sensor barely feels a bead; its 12 mm press feels one
+# out to about 5 mm for sure and 6.8 mm half the time.
 _FOOTPRINT_PRESSES = 96
 _FOOTPRINT_STEP_MM = 0.5
 _FOOTPRINT_FELT: dict[str, dict[float, tuple[int, ...]]] = {
@@ -234,6 +234,10 @@ _FOOTPRINT_FELT: dict[str, dict[float, tuple[int, ...]]] = {
         11.0: (85, 81, 82, 75, 69, 74, 53, 44, 35, 20, 17, 7, 2, 2, 1, 0, 0, 0, 0, 0, 0),
         12.0: (96, 96, 96, 95, 96, 96, 96, 96, 95, 94, 92, 86, 75, 58, 41, 19, 12, 0, 0, 0, 0),
         12.5: (96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 95, 91, 86, 69, 46, 17, 6, 3, 0),
+    },
+    # Measured at the paper's press only: sure out to 7.2 mm, half the time at 8.2 mm.
+    "reference": {
+        12.0: (96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 95, 86, 65, 23, 3, 0, 0),
     },
 }
 FOOTPRINT_DEPTHS_MM = tuple(_FOOTPRINT_FELT[DEFAULT_CALIBRATION])

@@ -12,8 +12,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from palpate.cli.bench_plan import replay_source, sweep_plan
-from palpate.cli.options import add_episode_options, plural, storage_message
+from palpate.cli.bench_plan import foam_of, replay_source, sweep_plan
+from palpate.cli.options import add_episode_options, add_foam_option, plural, storage_message
 from palpate.cli.view import replay_into
 from palpate.cli.watching import add_view_options
 from palpate.explore.errors import ConfigurationError, StorageError, WorkerLost
@@ -107,6 +107,7 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
     )
     add_figure_options(bench)
     add_episode_options(bench, seed=False)
+    add_foam_option(bench)
     add_view_options(bench, snapshots=False)
     bench.set_defaults(handler=_bench)
 
@@ -130,9 +131,9 @@ def _rig_factory(origin: dict[str, Any]) -> Callable[..., Any]:
         from palpate.explore.offline.replay import ReplayFactory
 
         return ReplayFactory(str(replay), origin.get("replay_radius"))
-    from palpate.sim import sim_rig
+    from palpate.sim.rig import calibrated_rig
 
-    return sim_rig
+    return calibrated_rig(foam_of(origin))
 
 
 def _bench(args: argparse.Namespace) -> int:

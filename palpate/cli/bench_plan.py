@@ -13,6 +13,7 @@ from palpate.cli.options import (
     EpisodeRequest,
     configuration_path,
     episode_request,
+    foam_calibration,
     refuse_disagreements,
 )
 from palpate.explore.errors import ConfigurationError
@@ -20,7 +21,7 @@ from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.settings import Budget
 from palpate.explore.sweeps.experiment import SweepPlan, recorded_plan
 
-__all__ = ["QUICK", "sweep_plan"]
+__all__ = ["QUICK", "foam_of", "replay_source", "sweep_plan"]
 
 QUICK = "8,16,32"
 _DEFAULT_POLICIES = "proposed,random"
@@ -45,6 +46,11 @@ def sweep_plan(args: argparse.Namespace) -> tuple[SweepPlan, dict[str, Any]]:
         raise ConfigurationError("--replay brings its own plate: leave --configs out")
     recorded, origin = recorded_plan(args.out)
     replay = args.replay or origin.get("replay")
+    if replay and getattr(args, "foam", None) is not None:
+        raise ConfigurationError(
+            "--foam calibrates the simulated testbed; a replay answers from its recording"
+        )
+    foam = foam_calibration(args, origin.get("foam"))
     if recorded is not None:
         _agree(args, recorded, origin)
     plan = SweepPlan(
@@ -53,7 +59,10 @@ def sweep_plan(args: argparse.Namespace) -> tuple[SweepPlan, dict[str, Any]]:
         _seeds(args, recorded),
         *_fixed(args, recorded),
     )
-    origin = {"replay": str(replay), "replay_radius": _radius(args, origin)} if replay else {}
+    if replay:
+        origin = {"replay": str(replay), "replay_radius": _radius(args, origin)}
+    else:  # the default calibration is not written, as before there was a choice
+        origin = {} if foam == foam_calibration(argparse.Namespace()) else {"foam": foam}
     return plan, origin
 
 
@@ -63,6 +72,9 @@ def _agree(args: argparse.Namespace, recorded: SweepPlan, origin: dict[str, Any]
         extra.append(f"--budget {_budget_text(recorded.budget)} (not --quick)")
     if args.replay and origin.get("replay") not in (None, str(args.replay)):
         extra.append(f"--replay {origin['replay']}")
+    recorded_foam = foam_calibration(argparse.Namespace(), origin.get("foam"))
+    if not origin.get("replay") and foam_calibration(args, recorded_foam) != recorded_foam:
+        extra.append(f"--foam {recorded_foam}")
     refuse_disagreements(args, _request(recorded), f"the sweep in {args.out}", "rerun", extra)
 
 
@@ -159,6 +171,11 @@ def _fixed(args: argparse.Namespace, recorded: SweepPlan | None) -> tuple[Budget
 
 def _radius(args: argparse.Namespace, origin: dict[str, Any]) -> float | None:
     return args.replay_radius if args.replay_radius is not None else origin.get("replay_radius")
+
+
+def foam_of(origin: dict[str, Any]) -> str:
+    """The foam calibration a simulated sweep runs under, from its origin."""
+    return foam_calibration(argparse.Namespace(), origin.get("foam"))
 
 
 def replay_source(origin: dict[str, Any]) -> Path | None:

@@ -4,12 +4,14 @@ Also tests `cli.bench_plan` (no test file of its own).
 """
 
 import errno
+import json
 
 import pytest
 
 import palpate.cli.bench
 from palpate.cli import main
 from palpate.explore.errors import WorkerLost
+from palpate.sim.calibration import REFERENCE
 from palpate.sim.plate import bundled_configurations
 
 SMALL = ["--budget", "3,2,1", "--seeds", "1", "--policies", "random", "--inline"]
@@ -35,6 +37,21 @@ def test_a_rerun_takes_the_plan_from_the_sweep_and_says_what_it_skips(tmp_path, 
     status, out, err = _bench(capsys, "--out", sweep, "--budget", "3,2,2", "--eps", "2")
     assert status == 2 and out == "" and err.count("\n") == 1
     assert "--budget 3,2,1" in err and "--eps 1.55" in err
+
+
+def test_a_sweep_runs_under_its_foam_and_a_rerun_keeps_it(tmp_path, capsys):
+    sweep = tmp_path / "sweep"
+    status, _, err = _bench(
+        capsys, "--configs", "c01", *SMALL, "--out", str(sweep), "--foam", "reference"
+    )
+    assert status == 0, err
+    run = json.loads((sweep / "episodes" / "c01" / "random" / "s0" / "run.json").read_text())
+    assert run["rig"]["calibration"] == "reference"
+    assert run["rig"]["identity"]["sensor"]["spread_mm"] == REFERENCE.spread_mm
+    status, out, err = _bench(capsys, "--out", str(sweep), "--inline")
+    assert status == 0 and "1 of 1 finished before (skipped)" in out
+    status, out, err = _bench(capsys, "--out", str(sweep), "--inline", "--foam", "paper")
+    assert status == 2 and out == "" and err.count("\n") == 1 and "--foam reference" in err
 
 
 def test_an_edited_plate_file_is_refused_then_redone_when_asked(tmp_path, capsys):
@@ -66,6 +83,7 @@ def test_an_edited_plate_file_is_refused_then_redone_when_asked(tmp_path, capsys
         (["--policies", "random,random"], "--policies names random twice"),
         (["--scheduler", "nonsense://"], "is not a Dask scheduler address"),
         (["--scheduler", "127.0.0.1:8786x"], "is not a Dask scheduler address"),
+        (["--foam", "wood"], "--foam takes paper or reference, got 'wood'"),
     ],
 )
 def test_bad_bench_options_are_one_line_before_any_header(tmp_path, capsys, argv, message):

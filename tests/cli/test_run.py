@@ -8,6 +8,7 @@ import json
 import pytest
 
 from palpate.cli import main
+from palpate.sim.calibration import PAPER, REFERENCE
 
 
 def _run(capsys, *argv):
@@ -70,6 +71,7 @@ def test_run_compares_policies_and_writes_run_directories(tmp_path, capsys):
         (["run", "--eps", "-1"], "--eps must be a finite number >= 0"),
         (["run", "--budget", "99999999999,1,1"], "is more than palpate runs (10000)"),
         (["run", "--min-area", "-1"], "--min-area must be a finite number >= 0"),
+        (["run", "--foam", "wood"], "--foam takes paper or reference, got 'wood'"),
         (["report", "/no/such/dir"], "holds no palpate run or sweep"),
     ],
 )
@@ -172,6 +174,35 @@ def test_resume_takes_the_recorded_settings_and_refuses_disagreeing_options(tmp_
     )
     assert status == 2 and err.count("\n") == 1
     assert "--seed 2" in err and "--rule pareto" in err and "--eps" not in err
+
+
+def test_a_run_records_its_foam_and_a_resume_keeps_it(tmp_path, capsys):
+    out_dir = tmp_path / "foam"
+    args = ["run", "--config", "c02", "--out", str(out_dir), "--no-images", "--budget", "2,1,0"]
+    status, out, err = _run(capsys, *args, "--foam", "reference")
+    assert status == 0, err
+    assert out.splitlines()[0].endswith("; foam reference")
+    rig = json.loads((out_dir / "proposed" / "run.json").read_text())["rig"]
+    assert rig["calibration"] == "reference"
+    assert rig["identity"]["sensor"]["calibration"] == "reference"
+    assert rig["identity"]["sensor"]["gel_modulus_mpa"] == REFERENCE.gel_modulus_mpa
+    status, out, err = _run(capsys, *args, "--resume")
+    assert status == 0 and "3 presses" in out, err
+    status, _, err = _run(capsys, *args, "--resume", "--foam", "paper")
+    assert status == 2 and err.count("\n") == 1 and "--foam reference" in err
+
+
+def test_the_default_foam_is_recorded_as_before_there_was_a_choice(tmp_path, capsys):
+    out_dir = tmp_path / "paper"
+    argv = ["run", "--config", "c02", "--out", str(out_dir), "--no-images", "--budget", "1,1,0"]
+    status, out, err = _run(capsys, *argv)
+    assert status == 0, err
+    assert "; foam " not in out.splitlines()[0]
+    rig = json.loads((out_dir / "proposed" / "run.json").read_text())["rig"]
+    assert rig["calibration"] == "paper"
+    # A run recorded before the calibration existed has the same identity, so it resumes.
+    assert "calibration" not in rig["identity"]["sensor"]
+    assert rig["identity"]["sensor"]["spread_mm"] == PAPER.spread_mm
 
 
 def test_report_reads_the_folder_of_runs_that_run_writes(tmp_path, capsys):

@@ -4,15 +4,19 @@ from pathlib import Path
 import pytest
 
 from palpate.explore import ConfigurationError
-from palpate.sim.params import FOOTPRINT_DEPTHS_MM, measured_footprint
+from palpate.sim.params import FOOTPRINT_DEPTHS_MM, footprint_depths_mm, measured_footprint
 
-RESULTS = Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "footprint.json"
+RESULTS = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
+MEASURED = [("paper", d) for d in FOOTPRINT_DEPTHS_MM]
+MEASURED += [("reference", d) for d in footprint_depths_mm("reference")]
 
 
-@pytest.mark.parametrize("depth", FOOTPRINT_DEPTHS_MM)
-def test_the_measured_footprint_is_the_benchmarks(depth):
-    measured = json.loads(RESULTS.read_text())["depths"][f"{depth:g}"]["lone"]["footprint"]
-    kept = measured_footprint(depth)
+@pytest.mark.parametrize("calibration, depth", MEASURED)
+def test_the_measured_footprint_is_the_benchmarks(calibration, depth):
+    name = "footprint.json" if calibration == "paper" else f"footprint_{calibration}.json"
+    results = json.loads((RESULTS / name).read_text())
+    measured = results["depths"][f"{depth:g}"]["lone"]["footprint"]
+    kept = measured_footprint(depth, calibration)
     assert list(kept.felt) == measured["felt"] and list(kept.presses) == measured["presses"]
     assert list(kept.offsets_mm) == measured["offsets_mm"]
     assert kept.lower == pytest.approx(measured["lower"], abs=1e-12)
@@ -25,3 +29,16 @@ def test_the_default_press_feels_a_bead_out_to_about_five_mm():
     assert footprint.probability(9.0) == 0.0
     with pytest.raises(ConfigurationError, match=r"measured at 8, 10, 11, 12, 12\.5 mm"):
         measured_footprint(9.0)
+
+
+def test_each_calibration_has_its_footprint_and_the_reference_reaches_further():
+    paper, reference = measured_footprint(12.0, "paper"), measured_footprint(12.0, "reference")
+    assert measured_footprint(12.0) == paper
+    # The reference calibration's gel spreads a bead further: its 95 %-clear radius is wider.
+    assert reference.clear_radius_mm(0.05) > paper.clear_radius_mm(0.05) + 1.5
+    assert reference.radius_at(0.5) > paper.radius_at(0.5) + 1.0
+    assert 12.0 in footprint_depths_mm("reference")
+    with pytest.raises(ConfigurationError, match="of the reference calibration measured at a 9"):
+        measured_footprint(9.0, "reference")
+    with pytest.raises(ConfigurationError, match="unknown foam calibration"):
+        measured_footprint(12.0, "wood")
