@@ -115,3 +115,23 @@ def test_fidelity_presses_and_their_summary(monkeypatch):
     bump = fidelity.summary(image, 100.0, 40.0, [(101.0, 40.0)], sensor, 12.0)
     assert bump["felt"] and bump["centroid_error_mm"] < 0.1
     assert bump["half_height_width_mm"] == pytest.approx(6.0, abs=0.2)
+
+
+def test_recalibrate_scores_the_reference_against_itself_and_catches_a_lower_model(monkeypatch):
+    from palpate.sim.geometry import PlateGeometry
+    from palpate.sim.params import SensorParams
+
+    recalibrate = _load("recalibrate", monkeypatch)
+    sensor = SensorParams(noise_mm=0.0)
+    cache = json.loads(recalibrate.CACHE.read_text())
+    points = recalibrate.all_presses(PlateGeometry())
+    assert [p["name"] for p in points] == [p["name"] for p in cache["presses"]]
+    images = recalibrate.reference_images(cache, sensor)
+    same = recalibrate.targets(recalibrate.compare(points, images, images, sensor))
+    assert all(same["met"].values()) and same["detection_mm"] == [8.0, 8.0]
+    assert same["worst_profile_rms_mm"] == 0 and same["worst_peak_error"] == 0
+    assert not recalibrate.residuals(images[:3], images[:3], sensor).any()
+    lower = [0.8 * image for image in images]
+    worse = recalibrate.targets(recalibrate.compare(points, lower, images, sensor))
+    assert not worse["met"]["peak"] and worse["worst_peak_error"] == pytest.approx(0.2, abs=1e-3)
+    assert worse["detection_mm"][0] < 8.0
