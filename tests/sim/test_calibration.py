@@ -1,6 +1,6 @@
 """The layered model's named calibrations: the default unchanged, selection, and what differs.
 
-Also tests the calibration field of `sim.params.SensorParams` and `sim.rig.calibrated_rig`.
+The calibration field of SensorParams and the calibrated rig factory are tested here too.
 """
 
 import json
