@@ -30,6 +30,7 @@ from palpate.explore.sweeps.bounds import (
 )
 from palpate.explore.sweeps.compare import at_mark, compare
 from palpate.explore.sweeps.experiment import SweepPlan, SweepResult, run_sweep
+from palpate.explore.views.tables import markdown_lines, text_table
 from palpate.sim import sim_rig
 from palpate.sim.families import NEW_HELDOUT_SEED, generate_family, new_heldout_set
 from palpate.sim.params import measured_footprint
@@ -68,7 +69,7 @@ def checkpoint_rows(result: SweepResult) -> list[str]:
     """Mean AP and share of groups found per policy at every checkpoint."""
     head = ["policy", "episodes"] + [f"AP +{k}" for k in MARKS] + [f"groups +{k}" for k in MARKS]
     head += ["AP end", "groups end"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = []
     for policy in result.policies():
         rows = [s for s in result.summaries if s.policy == policy]
         cells = [policy, str(len(rows))]
@@ -76,14 +77,14 @@ def checkpoint_rows(result: SweepResult) -> list[str]:
         cells += [f"{_mean([at_mark(s, 'recall_groups', k) for s in rows]):.2f}" for k in MARKS]
         cells.append(f"{_mean([at_mark(s, 'ap_clusters', None) for s in rows]):.3f}")
         cells.append(f"{_mean([at_mark(s, 'recall_groups', None) for s in rows]):.2f}")
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
+        lines.append(cells)
+    return markdown_lines(text_table("checkpoints", head, lines))
 
 
 def paired(result: SweepResult, best: str) -> tuple[list[str], bool]:
     """``best`` against each baseline on AP and groups found at every checkpoint; target met?"""
     head = ["against", "metric"] + [f"+{k}: won, p" for k in MARKS]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = []
     met = True
     for against in AGAINST:
         for metric, label in (("ap_clusters", "AP"), ("recall_groups", "groups found")):
@@ -93,8 +94,8 @@ def paired(result: SweepResult, best: str) -> tuple[list[str], bool]:
                 ok = c.share_won >= WON_SHARE and c.p_value < P_LEVEL and c.mean_difference > 0
                 met &= ok
                 cells.append(f"{c.won}/{c.pairs} ({c.share_won:.0%}), p={c.p_value:.2g}")
-            lines.append("| " + " | ".join(cells) + " |")
-    return lines, met
+            lines.append(cells)
+    return markdown_lines(text_table(f"paired/{best}", head, lines)), met
 
 
 def _median_until(rows: Sequence, until) -> tuple[float, int, int]:

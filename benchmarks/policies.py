@@ -32,6 +32,7 @@ from palpate.explore.sweeps.bounds import (
 )
 from palpate.explore.sweeps.compare import at_mark, compare, felt_within, presses_to_recall
 from palpate.explore.sweeps.experiment import SweepPlan, SweepResult, run_sweep
+from palpate.explore.views.tables import markdown_lines, text_table
 from palpate.sim import sim_rig
 from palpate.sim.families import HELDOUT_SEED, family_set
 from palpate.sim.geometry import PlateGeometry
@@ -100,7 +101,7 @@ def leaderboard_markdown(rows: list[dict[str, object]]) -> list[str]:
     head += [f"AP +{k}" for k in MARKS] + [f"IoU +{k}" for k in MARKS]
     head += [f"recall +{k}" for k in MARKS]
     head += ["AP +16, felt nothing", "presses to 90 % recall", "travel m", "rig min", "wall s"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = []
     for row in rows:
         cells = [str(row["policy"])]
         for metric, digits in (("ap_clusters", 3), ("iou_clusters", 3), ("recall_groups", 2)):
@@ -109,14 +110,14 @@ def leaderboard_markdown(rows: list[dict[str, object]]) -> list[str]:
         cells += [_format(row["null_ap_clusters@16"]), to90]
         cells += [_format(row["travel_m"], 1), _format(row["rig_min"], 1)]
         cells.append(_format(row["wall_s"], 1))
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
+        lines.append(cells)
+    return markdown_lines(text_table("leaderboard", head, lines))
 
 
 def paired_markdown(result: SweepResult, names: Sequence[str], against: str) -> list[str]:
     """Each method against ``against`` on AP at every mark: share of pairs won, Wilcoxon p."""
     head = ["policy"] + [f"AP +{k}: won, p" for k in MARKS]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = []
     for policy in result.policies():
         if policy == against:
             continue
@@ -124,8 +125,8 @@ def paired_markdown(result: SweepResult, names: Sequence[str], against: str) -> 
         for k in MARKS:
             c = compare(result, policy, against, "ap_clusters", k, configurations=names)
             cells.append(f"{c.won}/{c.pairs} ({c.share_won:.0%}), p={c.p_value:.2g}")
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
+        lines.append(cells)
+    return markdown_lines(text_table(f"paired/{against}", head, lines))
 
 
 def single_and_empty(result: SweepResult, heldout: dict[str, str]) -> list[str]:

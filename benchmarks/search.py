@@ -23,6 +23,7 @@ from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.settings import Budget, EpisodeSettings
 from palpate.explore.sweeps.compare import at_mark, compare
 from palpate.explore.sweeps.experiment import EpisodeSummary, SweepPlan, SweepResult, run_sweep
+from palpate.explore.views.tables import markdown_lines, text_table
 from palpate.sim import sim_rig
 from palpate.sim.families import family_set
 from palpate.sim.plate import bundled_configurations
@@ -57,10 +58,11 @@ def leaderboard(result: SweepResult) -> list[str]:
     """AP and groups found at the marks, presses until every group is felt, rig time."""
     head = [f"AP +{k}" for k in MARKS] + [f"groups +{k}" for k in MARKS]
     head += ["IoU +64", "every group felt (median presses)", "rig min"]
-    lines = ["| policy | " + " | ".join(head) + " |", "|" + "---|" * (len(head) + 1)]
+    lines = []
     for policy in result.policies():
         rows = [s for s in result.summaries if s.policy == policy]
-        cells = [f"{_mean([at_mark(s, 'ap_clusters', k) for s in rows]):.3f}" for k in MARKS]
+        cells = [policy]
+        cells += [f"{_mean([at_mark(s, 'ap_clusters', k) for s in rows]):.3f}" for k in MARKS]
         grouped = [s for s in rows if s.groups]
         cells += [f"{_mean([at_mark(s, 'recall_groups', k) for s in grouped]):.2f}" for k in MARKS]
         cells.append(f"{_mean([at_mark(s, 'iou_clusters', 64) for s in rows]):.3f}")
@@ -68,34 +70,35 @@ def leaderboard(result: SweepResult) -> list[str]:
         median = f"{np.median(reached):.0f}" if reached else "-"
         cells.append(f"{len(reached)}/{len(grouped)} ({median})")
         cells.append(f"{_mean([at_mark(s, 'rig_time_s', None) / 60 for s in rows]):.1f}")
-        lines.append(f"| {policy} | " + " | ".join(cells) + " |")
-    return lines
+        lines.append(cells)
+    return markdown_lines(text_table("leaderboard", ["policy", *head], lines))
 
 
 def paired(result: SweepResult, against: str) -> list[str]:
     """Pairs won (plate x seed) and the Wilcoxon p against ``against``, AP and groups found."""
     head = [f"AP +{k}" for k in MARKS] + [f"groups +{k}" for k in MARKS]
-    lines = [f"| vs {against} | " + " | ".join(head) + " |", "|" + "---|" * (len(head) + 1)]
+    lines = []
     for policy in result.policies():
         if policy == against:
             continue
-        cells = []
+        cells = [policy]
         for metric in ("ap_clusters", "recall_groups"):
             for k in MARKS:
                 c = compare(result, policy, against, metric, k)
                 cells.append(f"{c.won}/{c.pairs}, p={c.p_value:.2g}")
-        lines.append(f"| {policy} | " + " | ".join(cells) + " |")
-    return lines
+        lines.append(cells)
+    return markdown_lines(text_table(f"paired/{against}", [f"vs {against}", *head], lines))
 
 
 def false_groups(result: SweepResult) -> list[str]:
     """Per policy: empty-plate episodes whose final map claims any area (p > 0.5)."""
-    lines = ["| policy | empty plate: episodes with a false region at the end |", "|---|---|"]
+    lines = []
     for policy in result.policies():
         rows = [s for s in result.summaries if s.policy == policy]
         false = sum(at_mark(s, "fp_area_mm2", None) > 0 for s in rows)
-        lines.append(f"| {policy} | {false}/{len(rows)} |")
-    return lines
+        lines.append([policy, f"{false}/{len(rows)}"])
+    head = ["policy", "empty plate: episodes with a false region at the end"]
+    return markdown_lines(text_table("false_groups", head, lines))
 
 
 def main() -> None:

@@ -14,11 +14,15 @@ import numpy as np
 
 from palpate.explore.method.settings import EXPLORATION_MARKS, MAPPING_MARKS
 from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
+from palpate.explore.views.tables import Cell, Report, Row, Table, render_text
 
 __all__ = [
+    "checkpoint_report",
     "checkpoint_table",
     "mark_index",
+    "summary_report",
     "summary_table",
+    "time_report",
     "time_table",
 ]
 
@@ -50,12 +54,16 @@ def _values(summaries: Sequence[EpisodeSummary], metric: str, after: str, k: int
     return np.array(values)
 
 
-def _cell(values: np.ndarray, digits: int = 3, undefined: bool = False) -> str:
+def _cell(values: np.ndarray, digits: int = 3, undefined: bool = False, flag: bool = False) -> Cell:
+    """Mean ± std over the episodes' values (one value alone; ``-`` or ``n/a`` for none)."""
+    mark = "!" if flag else ""
     if values.size == 0:
-        return "n/a" if undefined else "-"
+        return Cell(("n/a" if undefined else "-") + mark, flag=flag)
+    mean = float(values.mean())
     if values.size == 1:
-        return f"{values[0]:.{digits}f}"
-    return f"{values.mean():.{digits}f} ± {values.std(ddof=1):.{digits}f}"
+        return Cell(f"{mean:.{digits}f}{mark}", mean, None, 1, flag)
+    std = float(values.std(ddof=1))
+    return Cell(f"{mean:.{digits}f} ± {std:.{digits}f}{mark}", mean, std, int(values.size), flag)
 
 
 def _block(
@@ -67,8 +75,8 @@ def _block(
     digits: int,
     better: int = 0,
     base: float | None = None,
-) -> tuple[list[str], bool]:
-    """One metric's rows (and the no-information ones it has), or nothing if never measured.
+) -> tuple[Table | None, bool]:
+    """One metric's table (with its no-information rows), or None if never measured.
 
     With ``better`` (+1 larger, -1 smaller), a policy's cell no better than its presses' map
     when nothing is felt, or than the ``base`` value, is marked ``!``; the flag says if any was.
@@ -77,9 +85,8 @@ def _block(
     # A short budget's episodes end before the later marks: no column of "-" for them.
     marks = [k for k in marks if any(mark_index(s, after, k) is not None for s in result.summaries)]
     if not marks:
-        return [], False
-    header = [f"{'policy':<18}"] + [f"{f'+{k}':>17}" for k in marks]
-    lines = [f"{title} (samples past the {label})", "".join(header)]
+        return None, False
+    rows: list[Row] = []
     measured = flagged = False
     for policy, chosen in _by_policy(result).items():
         nulls = [_values(chosen, f"null_{metric}", after, k) for k in marks]
@@ -91,11 +98,20 @@ def _block(
             undefined = _undefined(chosen, metric)
             cells = []
             for value, null in zip(values, nulls, strict=True):
-                mark = series == metric and better and _flag(value, null, base, better)
-                flagged |= bool(mark)
-                cells.append(f"{_cell(value, digits, undefined) + ('!' if mark else ''):>17}")
-            lines.append(f"{name:<18}" + "".join(cells))
-    return (lines, flagged) if measured else ([], False)
+                mark = bool(series == metric and better and _flag(value, null, base, better))
+                flagged |= mark
+                cells.append(_cell(value, digits, undefined, mark))
+            key = policy if series == metric else f"{policy}/felt nothing"
+            rows.append(Row(name, tuple(cells), key))
+    if not measured:
+        return None, False
+    table = Table(
+        f"checkpoints/{metric}",
+        ("policy", *(f"+{k}" for k in marks)),
+        tuple(rows),
+        title=f"{title} (samples past the {label})",
+    )
+    return table, flagged
 
 
 def _flag(value: np.ndarray, null: np.ndarray, base: float | None, better: int) -> bool:
@@ -132,6 +148,11 @@ def _at(rows: Sequence[EpisodeSummary], metric: str, k: int | None) -> np.ndarra
 
 
 def summary_table(result: SweepResult) -> str:
+    """`summary_report` as the fixed-width text the commands print."""
+    return render_text(summary_report(result))
+
+
+def summary_report(result: SweepResult) -> Report:
     """One row per policy: how well its map finds the beads after +16 samples and at the end.
 
     Below each policy, the map its own presses give when none felt anything: a number that
@@ -140,42 +161,49 @@ def summary_table(result: SweepResult) -> str:
     there, ``n/a`` one the plates cannot define (recall on an empty plate).
     """
     if not result.summaries:
-        return "no finished episodes"
+        return Report((), ("no finished episodes",))
     groups = _by_policy(result)
     names = ["presses", *(c[0] for c in _COLUMNS), "MSE mm2", "wall s", "rig min"]
     # Every header and cell keeps a space before it ("± std" cells are the widest).
     width = 16 if any(len(rows) > 1 for rows in groups.values()) else 10
     width = max(width, max(len(name) for name in names) + 1)
-    header = f"{'policy':<18}" + "".join(f"{name:>{width}}" for name in names)
-    lines = [header, "-" * len(header)]
+    lines: list[Row] = []
     flagged = False
     for policy, rows in groups.items():
         presses = sorted({len(s.phases) for s in rows})
-        cells = ["-".join(str(n) for n in presses[:: max(len(presses) - 1, 1)])]  # 152, 98-152
-        null_cells = [""]
+        span = "-".join(str(n) for n in presses[:: max(len(presses) - 1, 1)])  # 152, 98-152
+        cells = [Cell(span, float(np.mean(presses)), None, len(rows))]
+        null_cells = [Cell("")]
         for _, metric, k, digits, better in _COLUMNS:
             value, null = _at(rows, metric, k), _at(rows, f"null_{metric}", k)
-            mark = better and value.size and null.size and _not_better(value, null, better)
-            flagged |= bool(mark)
-            cells.append(_cell(value, digits, _undefined(rows, metric)) + ("!" if mark else ""))
-            null_cells.append(_cell(null, digits, _undefined(rows, metric)) if better else "")
+            mark = bool(better and value.size and null.size and _not_better(value, null, better))
+            flagged |= mark
+            cells.append(_cell(value, digits, _undefined(rows, metric), mark))
+            null_cells.append(_cell(null, digits, _undefined(rows, metric)) if better else Cell(""))
         cells += [
             _cell(_last(rows, "mse_height")),
             _cell(np.array([s.wall_s for s in rows]), 1),
             _cell(_last(rows, "rig_time_s") / 60.0, 1),
         ]
-        lines.append(f"{policy:<18}" + "".join(f"{c:>{width}}" for c in cells))
-        lines.append(f"{'  felt nothing':<18}" + "".join(f"{c:>{width}}" for c in null_cells))
+        lines.append(Row(policy, tuple(cells), policy))
+        lines.append(Row("  felt nothing", tuple(null_cells), f"{policy}/felt nothing"))
+    notes = []
     baselines = [s.baseline_ce for s in result.summaries if s.baseline_ce]
     if baselines:
-        clusters = np.array([b["clusters"] for b in baselines])
-        beads = np.array([b["beads"] for b in baselines])
-        lines.append(
-            f"base-rate map (predicts nothing): CE clusters {_cell(clusters)}, beads {_cell(beads)}"
-        )
+        clusters = _cell(np.array([b["clusters"] for b in baselines])).text
+        beads = _cell(np.array([b["beads"] for b in baselines])).text
+        notes.append(f"base-rate map (predicts nothing): CE clusters {clusters}, beads {beads}")
     if flagged:
-        lines.append("! no better than the map of the same presses that felt nothing")
-    return "\n".join(lines)
+        notes.append("! no better than the map of the same presses that felt nothing")
+    table = Table(
+        "summary",
+        ("policy", *names),
+        tuple(lines),
+        notes=tuple(notes),
+        cell_width=width,
+        rule=True,
+    )
+    return Report((table,))
 
 
 def _not_better(value: np.ndarray, null: np.ndarray, better: int) -> bool:
@@ -194,6 +222,11 @@ def _by_policy(result: SweepResult) -> dict[str, list[EpisodeSummary]]:
 
 
 def checkpoint_table(result: SweepResult) -> str:
+    """`checkpoint_report` as the fixed-width text the commands print."""
+    return render_text(checkpoint_report(result))
+
+
+def checkpoint_report(result: SweepResult) -> Report:
     """The metrics at the paper's sample counts, mean ± std over episodes (one value per run).
 
     Finding the beads (average precision, share of bead groups found, IoU, false-positive area)
@@ -201,7 +234,7 @@ def checkpoint_table(result: SweepResult) -> str:
     paper's cross-entropies beside the base-rate map, the variances and the height MSE.
     """
     if not result.summaries:
-        return "no finished episodes"
+        return Report((), ("no finished episodes",))
     episodes = len(result.summaries)
     configs = len({s.configuration for s in result.summaries})
     blocks: list[tuple] = [
@@ -212,7 +245,7 @@ def checkpoint_table(result: SweepResult) -> str:
     ]
     for mask in ("clusters", "beads"):
         base = np.array([s.baseline_ce[mask] for s in result.summaries if s.baseline_ce])
-        title = f"Cross-entropy, {mask} mask (base-rate map {_cell(base)})"
+        title = f"Cross-entropy, {mask} mask (base-rate map {_cell(base).text})"
         reference = float(base.mean()) if base.size else None
         blocks.append((title, f"ce_{mask}", "prior", EXPLORATION_MARKS, 3, -1, reference))
     blocks += [
@@ -221,16 +254,16 @@ def checkpoint_table(result: SweepResult) -> str:
         ("Height MSE, mm^2", "mse_height", "exploration", MAPPING_MARKS, 3),
     ]
     counts = f"{_plural(episodes, 'episode')} over {_plural(configs, 'configuration')}"
-    lines = [f"{counts}; mean ± std over episodes" if episodes > 1 else counts]
+    heading = f"{counts}; mean ± std over episodes" if episodes > 1 else counts
+    tables: list[Table] = []
     flagged = False
     for block in blocks:
-        rows, marked = _block(result, *block)
+        table, marked = _block(result, *block)
         flagged |= marked
-        if rows:
-            lines += ["", *rows]
-    if flagged:
-        lines += ["", "! no better than its presses' map when nothing is felt, or the base rate"]
-    return "\n".join(lines)
+        if table is not None:
+            tables.append(table)
+    notes = ("! no better than its presses' map when nothing is felt, or the base rate",)
+    return Report(tuple(tables), (heading,), notes if flagged else ())
 
 
 def _plural(count: int, noun: str) -> str:
@@ -238,6 +271,11 @@ def _plural(count: int, noun: str) -> str:
 
 
 def time_table(result: SweepResult) -> str:
+    """`time_report` as the fixed-width text the commands print."""
+    return render_text(time_report(result))
+
+
+def time_report(result: SweepResult) -> Report:
     """Where the time went: simulation (press), perception, GP (fit + plan), metrics, the rest.
 
     Shares are of the episodes' wall time; what the per-press stages do not time (writing the
@@ -256,8 +294,17 @@ def time_table(result: SweepResult) -> str:
     if episode_wall > staged:
         parts["other (untimed)"] = episode_wall - staged
     total = max(episode_wall, staged) or 1.0
-    lines = [f"{'stage':<26} {'total s':>9} {'share':>7}"]
-    for name, seconds in parts.items():
-        lines.append(f"{name:<26} {seconds:>9.1f} {seconds / total:>7.1%}")
-    lines.append(f"{'episodes (sum)':<26} {episode_wall:>9.1f}")
-    return "\n".join(lines)
+    rows = [
+        Row(name, (Cell.number(seconds, 1), Cell.number(seconds / total, 1, "%")))
+        for name, seconds in parts.items()
+    ]
+    rows.append(Row("episodes (sum)", (Cell.number(episode_wall, 1),)))
+    table = Table(
+        "time",
+        ("stage", "total s", "share"),
+        tuple(rows),
+        label_width=26,
+        widths=(9, 7),
+        separator=" ",
+    )
+    return Report((table,))

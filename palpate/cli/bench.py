@@ -10,7 +10,7 @@ import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from palpate.cli.bench_plan import replay_source, sweep_plan
 from palpate.cli.options import add_episode_options, plural, storage_message
@@ -32,7 +32,8 @@ from palpate.explore.sweeps.experiment import (
     run_sweep,
 )
 from palpate.explore.views.live import open_viewer
-from palpate.explore.views.report import checkpoint_table, summary_table, time_table
+from palpate.explore.views.report import checkpoint_report, summary_report, time_report
+from palpate.explore.views.tables import TABLE_FORMATS, combine, render, render_text
 
 __all__ = ["add_bench", "add_figure_options", "add_report"]
 
@@ -40,11 +41,23 @@ FIGURE_FORMATS = ("png", "pdf", "svg")
 
 
 def add_figure_options(parser: argparse.ArgumentParser) -> None:
-    """``--no-figures`` and ``--format``: whether and how the figures are written."""
-    parser.add_argument("--no-figures", action="store_true", help="print the tables only")
+    """``--format`` (the tables'), ``--no-figures`` and ``--figure-format``."""
     parser.add_argument(
-        "--format", choices=FIGURE_FORMATS, default="png", help="figure file format (png)"
+        "--format",
+        choices=TABLE_FORMATS + FIGURE_FORMATS,
+        default="text",
+        help="how the tables are printed: text (default), csv (one row per cell), json or md; "
+        "png, pdf or svg still name the figure format (as --figure-format)",
     )
+    parser.add_argument("--no-figures", action="store_true", help="print the tables only")
+    parser.add_argument("--figure-format", choices=FIGURE_FORMATS, help="figure file format (png)")
+
+
+def _formats(args: argparse.Namespace) -> tuple[str, str]:
+    """The tables' format and the figures' (``--format pdf`` was the figures' before)."""
+    if args.format in FIGURE_FORMATS:
+        return "text", args.figure_format or args.format
+    return args.format, args.figure_format or "png"
 
 
 def add_bench(sub: argparse._SubParsersAction) -> None:
@@ -151,7 +164,7 @@ def _bench(args: argparse.Namespace) -> int:
     with DirectoryLock(args.out, "palpate bench"):  # one writer, before the plan is read
         plan, origin = sweep_plan(args)
         result = _sweep(args, plan, origin, scheduler, engine)
-    print(f"wall time {result.wall_s:.1f} s")
+    print(f"wall time {result.wall_s:.1f} s", file=_chatter(args))
     return _report(result, args)
 
 
@@ -222,20 +235,23 @@ class _Feedback:
             plural(len(plan.policies), "policy", "policies"),
             plural(len(plan.seeds), "seed"),
         )
+        out = _chatter(self.args)
         print(
             f"{plural(start.total, 'episode')} ({' x '.join(counts)}), budget "
             f"{budget.prior}+{budget.exploration}+{budget.mapping}, engine {self.engine}; "
-            f"sweep in {self.args.out}"
+            f"sweep in {self.args.out}",
+            file=out,
         )
         if start.finished:
             skipped = f"{start.finished} of {start.total} finished before (skipped)"
-            print(f"{skipped}; {start.to_run} to run")
+            print(f"{skipped}; {start.to_run} to run", file=out)
         if start.redone:
             they = "it" if start.redone == 1 else "they"
             folder = Path(self.args.out) / "superseded"
             print(
                 f"{plural(start.redone, 'episode')} changed since {they} ran: set aside in "
-                f"{folder} and run again"
+                f"{folder} and run again",
+                file=out,
             )
         self.bar = tqdm(
             total=start.presses, unit="press", file=sys.stderr, disable=None, leave=False
@@ -271,22 +287,30 @@ def _report_command(args: argparse.Namespace) -> int:
         if not run.is_complete():
             print(
                 f"{run_dir} is unfinished: {plural(run.touch_count(), 'press')} recorded and no "
-                "final maps (resume it to finish)"
+                "final maps (resume it to finish)",
+                file=_chatter(args),
             )
     return _report(result, args)
 
 
 def _report(result: SweepResult, args: argparse.Namespace) -> int:
-    print(summary_table(result))
-    print()
-    print(checkpoint_table(result))
-    print()
-    print(time_table(result))
+    """Print the tables in the format asked (alone on stdout unless text) and draw the figures."""
+    tables, figures = _formats(args)
+    reports = [summary_report(result), checkpoint_report(result), time_report(result)]
+    if tables == "text":
+        print("\n\n".join(render_text(r) for r in reports))
+    else:
+        print(render(combine(reports), tables))
     if not args.no_figures and result.summaries:
         from palpate.explore.views.figures import write_figures
 
         paths = write_figures(
-            result, example_results(result), result.directory / "figures", args.format
+            result, example_results(result), result.directory / "figures", figures
         )
-        print(f"figures: {', '.join(str(p) for p in paths)}")
+        print(f"figures: {', '.join(str(p) for p in paths)}", file=_chatter(args))
     return 0
+
+
+def _chatter(args: argparse.Namespace) -> TextIO:
+    """Where lines other than the tables go: stdout for text, stderr when a script reads it."""
+    return sys.stdout if _formats(args)[0] == "text" else sys.stderr

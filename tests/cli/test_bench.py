@@ -3,7 +3,11 @@
 Also tests `cli.bench_plan` (no test file of its own).
 """
 
+import csv
 import errno
+import io
+import json
+from pathlib import Path
 
 import pytest
 
@@ -107,3 +111,52 @@ def test_a_first_look_and_the_full_comparison_keep_apart(tmp_path, capsys, monke
     status, out, err = _bench(capsys, *argv)
     assert status == 0, err
     assert "sweep in runs/bench-quick" in out and not (tmp_path / "runs" / "bench").exists()
+
+
+RECORDED = Path(__file__).parents[1] / "data" / "run-format-1"
+
+
+def _printed_rows(text: str, values: int) -> dict[str, list[str]]:
+    """Label -> cells of the text summary table, cut at its ``values`` right-aligned columns."""
+    header, _, *rows = text.split("\n\n")[0].splitlines()
+    width = (len(header) - 18) // values
+    cut = {}
+    for line in rows:
+        if not line.startswith(("base-rate", "!")):
+            cells = [line[18 + i * width : 18 + (i + 1) * width].strip() for i in range(values)]
+            cut[line[:18].strip()] = cells
+    return cut
+
+
+def test_report_as_json_or_csv_holds_the_printed_tables_numbers(capsys):
+    assert main(["report", str(RECORDED), "--no-figures"]) == 0
+    text = capsys.readouterr().out
+    assert main(["report", str(RECORDED), "--no-figures", "--format", "json"]) == 0
+    document = json.loads(capsys.readouterr().out)  # nothing but the JSON on stdout
+    summary = next(t for t in document["tables"] if t["key"] == "summary")
+    columns = summary["columns"][1:]
+    printed = _printed_rows(text, len(columns))
+    row = summary["rows"][0]
+    assert row["row"] == "proposed" and len(printed["proposed"]) == len(columns)
+    for column, shown in zip(columns, printed["proposed"], strict=True):
+        cell = row["cells"][column]
+        assert shown == cell["text"]
+        if cell["mean"] is not None:
+            digits = len(shown.rstrip("!").split(".")[1]) if "." in shown else 0
+            assert float(shown.rstrip("!")) == round(cell["mean"], digits)
+    nothing = [c["text"] for c in summary["rows"][1]["cells"].values()]
+    assert printed["felt nothing"] == nothing + [""] * (len(columns) - len(nothing))
+    assert main(["report", str(RECORDED), "--no-figures", "--format", "csv"]) == 0
+    rows = list(csv.DictReader(io.StringIO(capsys.readouterr().out)))
+    mse = next(r for r in rows if r["table"] == "summary" and r["column"] == "MSE mm2")
+    assert float(mse["mean"]) == row["cells"]["MSE mm2"]["mean"]
+    tables = {r["table"] for r in rows}
+    assert {"summary", "time", "checkpoints/ce_clusters"} <= tables
+
+
+def test_report_as_markdown_is_pipe_tables(capsys):
+    assert main(["report", str(RECORDED), "--no-figures", "--format", "md"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "1 episode over 1 configuration"
+    assert lines[2].startswith("| policy | presses | AP +16 |") and lines[3].startswith("|---|")
+    assert "| stage | total s | share |" in lines

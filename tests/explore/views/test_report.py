@@ -1,6 +1,7 @@
 """The tables: warnings where a map is no better than no information, counts and their nouns."""
 
 import numpy as np
+import pytest
 
 from palpate.explore.sweeps.experiment import EpisodeSummary, SweepResult
 from palpate.explore.views.report import checkpoint_table, summary_table
@@ -65,3 +66,41 @@ def test_a_short_budget_prints_no_columns_past_its_end(tmp_path):
     table = checkpoint_table(run_sweep(plan, tmp_path, disc_rig_factory, engine="inline"))
     headers = [line.split() for line in table.splitlines() if line.startswith("policy")]
     assert headers and all(h == ["policy", "+0"] for h in headers)
+
+
+def _numbers(text: str) -> tuple[float, float | None]:
+    """A printed cell's mean and std (``0.412 ± 0.031!`` -> 0.412, 0.031)."""
+    parts = text.rstrip("!").split(" ± ")
+    return float(parts[0]), (float(parts[1]) if len(parts) == 2 else None)
+
+
+def test_the_json_report_holds_the_printed_tables_numbers():
+    import json
+
+    from palpate.explore.views.report import checkpoint_report, summary_report
+    from palpate.explore.views.tables import render
+
+    result = SweepResult(
+        None,
+        [
+            _summary("proposed", 0.8, 0.2, 0.4, seed=0),
+            _summary("proposed", 0.7, 0.25, 0.45, seed=1),
+            _summary("random", 0.2, 0.3, 0.6),
+        ],
+    )
+    text = checkpoint_table(result)
+    ap_lines = text[text.index("Average precision") :].splitlines()
+    printed = dict((line[:18].strip(), line[18:].split()) for line in ap_lines[2:4] if line.strip())
+    document = json.loads(render(checkpoint_report(result), "json"))
+    ap = next(t for t in document["tables"] if t["key"] == "checkpoints/ap_clusters")
+    proposed = ap["rows"][0]["cells"]
+    # The text cell "0.750 ± 0.071" is three words when split.
+    assert printed["proposed"][:3] == proposed["+0"]["text"].split()
+    mean, std = _numbers(proposed["+0"]["text"])
+    assert mean == round(proposed["+0"]["mean"], 3) and std == round(proposed["+0"]["std"], 3)
+    assert proposed["+0"]["mean"] == pytest.approx(np.mean([0.8, 0.7]))
+    assert proposed["+0"]["std"] == pytest.approx(np.std([0.8, 0.7], ddof=1))
+    assert ap["rows"][0]["row"] == "proposed" and ap["rows"][1]["row"] == "proposed/felt nothing"
+    summary = json.loads(render(summary_report(result), "json"))["tables"][0]
+    random_ap = next(r for r in summary["rows"] if r["row"] == "random")["cells"]["AP +16"]
+    assert random_ap["flag"] and random_ap["text"] == "0.200!" and random_ap["mean"] == 0.2
