@@ -7,58 +7,34 @@ optional extra ``[export]`` and are imported only here, when an export is asked 
 
 from __future__ import annotations
 
-import importlib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from palpate import __version__
 from palpate.explore.errors import ConfigurationError, DataError
-from palpate.explore.runs.journal import RecordedTouch, RunDirectory, to_json
-from palpate.explore.runs.results import StepRecord
+from palpate.explore.runs.export_hdf5 import COMPRESSIONS, write_hdf5
+from palpate.explore.runs.export_rows import (
+    INSTALL_HINT,
+    PressRow,
+    library,
+    press_rows,
+    scalar_columns,
+)
+from palpate.explore.runs.journal import RunDirectory, to_json
 
-__all__ = ["FORMATS", "INSTALL_HINT", "PressRow", "export_run", "press_rows"]
+__all__ = ["COMPRESSIONS", "FORMATS", "INSTALL_HINT", "export_run"]
 
 FORMATS = ("hdf5", "parquet")
-INSTALL_HINT = "exports need h5py and pyarrow: pip install 'palpate[export]'"
-EXPORT_FORMAT = "palpate-export"
 
 
-@dataclass(frozen=True, eq=False)
-class PressRow:
-    """One press as exported: the recorded touch, its step record, and who chose it."""
-
-    touch: RecordedTouch
-    record: StepRecord
-    by: str
-
-
-def press_rows(run: RunDirectory) -> list[PressRow]:
-    """Every press with both a readable touch and a step record, in order.
-
-    Raises:
-        DataError: A press in the middle is missing or damaged while later ones are recorded
-            (exporting the presses before it would drop the rest without a word).
-    """
-    records = [StepRecord.from_json(r) for r in run.read_steps().records]
-    decisions = {int(d["index"]): str(d.get("by", "operator")) for d in run.read_decisions()}
-    readable = run.readable_touches()
-    if after := run.touches_after(readable):
-        raise DataError(
-            f"{run.touch_path(readable)} is missing or damaged, and {len(after)} presses are "
-            f"recorded after it; nothing exported (resume the run with --repress to press them "
-            "again, or export a copy without the presses after the gap)"
-        )
-    count = min(readable, len(records))
-    return [
-        PressRow(run.read_touch(i), records[i], decisions.get(i, "policy")) for i in range(count)
-    ]
-
-
-def export_run(run_dir: str | Path, out: str | Path, fmt: str) -> Path:
+def export_run(run_dir: str | Path, out: str | Path, fmt: str, compression: str = "gzip") -> Path:
     """Export ``run_dir`` to ``out`` as ``hdf5`` (a file) or ``parquet`` (a dataset directory).
+
+    Args:
+        run_dir: The run directory (finished or not).
+        out: The file or folder to write; must not exist.
+        fmt: One of `FORMATS`.
+        compression: The HDF5 datasets' filter (`COMPRESSIONS`; gzip is what every reader has).
 
     Raises:
         ConfigurationError: An unknown format, the library is missing, or ``out`` exists.
@@ -74,104 +50,25 @@ def export_run(run_dir: str | Path, out: str | Path, fmt: str) -> Path:
     if not rows:
         raise DataError(f"{run.path} holds no recorded press to export")
     if fmt == "hdf5":
-        _write_hdf5(run, rows, out)
+        write_hdf5(run, rows, out, compression)
     else:
         _write_parquet(run, rows, out)
     return out
-
-
-# ---------------------------------------------------------------------- HDF5
-
-
-def _write_hdf5(run: RunDirectory, rows: list[PressRow], path: Path) -> None:
-    h5py = _library("h5py")
-    packed = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with h5py.File(path, "w") as out:
-        out.attrs.update(
-            {
-                "format": EXPORT_FORMAT,
-                "palpate": __version__,
-                "run_json": to_json(run.config),
-                "seed": int(run.config.get("seed", 0)),
-                "policy": str(run.config.get("policy", {}).get("name", "")),
-                "presses": len(rows),
-                "frame": "workspace: origin at the plate's corner, x long side, y short side, mm",
-            }
-        )
-        for row in rows:
-            group = out.create_group(f"presses/{row.record.index:05d}")
-            _press_group(group, row, packed)
-        truth = run.read_truth()
-        if truth is not None:
-            grid = out.create_group("truth")
-            grid.attrs["units"] = "xs, ys and height in mm; masks bool, indexed [iy, ix]"
-            for name in ("beads", "clusters", "height"):
-                grid.create_dataset(name, data=getattr(truth, name), **packed)
-            grid.create_dataset("xs", data=truth.grid.xs).attrs["units"] = "mm"
-            grid.create_dataset("ys", data=truth.grid.ys).attrs["units"] = "mm"
-
-
-def _scalars(row: PressRow) -> dict[str, Any]:
-    """A press's scalar fields, units in their names (both exports' columns)."""
-    touch, record = row.touch, row.record
-    return {
-        "index": record.index,
-        "phase": record.phase,
-        "chosen_by": row.by,
-        "x_mm": touch.x,
-        "y_mm": touch.y,
-        "press_depth_mm": touch.press_depth_mm,
-        "mm_per_px": touch.mm_per_px,
-        "rotation_deg": touch.rotation_deg,
-        "theta_length_mm": record.theta[0],
-        "theta_amplitude": record.theta[1],
-    }
-
-
-def _press_group(group: Any, row: PressRow, packed: dict[str, Any]) -> None:
-    touch, record = row.touch, row.record
-    group.attrs.update(
-        _scalars(row)
-        | {
-            "travel_mm": record.travel_mm,
-            "rig_time_s": record.rig_time_s,
-            "meta_json": to_json(touch.meta),
-        }
-    )
-    pose = group.create_dataset("position", data=np.array([touch.x, touch.y]))
-    pose.attrs["units"] = "mm (x, y), sensor axis in the workspace"
-    points = group.create_dataset("observations", data=touch.observations.xy)
-    points.attrs["units"] = "mm (x, y) of each training point"
-    labels = group.create_dataset("labels", data=touch.observations.labels)
-    labels.attrs["units"] = "1 where an object was felt, 0 where nothing was"
-    cloud = group.create_dataset("cloud", data=touch.cloud, **packed)
-    cloud.attrs["units"] = "mm (x, y, deformation height) of each pixel above eps"
-    if touch.depth is not None:
-        group.create_dataset("depth", data=touch.depth, **packed).attrs["units"] = "mm"
-        group.create_dataset("reference", data=touch.reference, **packed).attrs["units"] = "mm"
-        group.create_dataset("valid", data=touch.valid, **packed).attrs["units"] = "bool mask"
-    metrics = group.create_group("metrics")
-    metrics.attrs["units"] = "ce_* nats, iou_* and var_* unitless, mse_height mm^2, travel mm"
-    for name, value in (record.metrics or {}).items():
-        metrics.attrs[name] = float(value)
 
 
 # ---------------------------------------------------------------------- Parquet
 
 
 def _write_parquet(run: RunDirectory, rows: list[PressRow], folder: Path) -> None:
-    pa = _library("pyarrow")
-    parquet = _library("pyarrow.parquet")
+    pa = library("pyarrow")
+    parquet = library("pyarrow.parquet")
     metric_names = sorted({name for row in rows for name in (row.record.metrics or {})})
-    columns: dict[str, list[Any]] = {name: [] for name in _SCALARS}
+    scalars = scalar_columns(rows)
+    columns: dict[str, list[Any]] = {name: scalars[name] for name in _SCALARS}
     columns |= {f"metric_{name}": [] for name in metric_names}
     columns |= {"observations_mm": [], "labels": [], "depth_mm": [], "valid": []}
     for row in rows:
         touch, record = row.touch, row.record
-        values = _scalars(row)
-        for name, value in values.items():
-            columns[name].append(value)
         for name in metric_names:
             columns[f"metric_{name}"].append((record.metrics or {}).get(name))
         columns["observations_mm"].append(touch.observations.xy.tolist())
@@ -222,10 +119,3 @@ _SCALARS: dict[str, Any] = {
     "theta_length_mm": lambda pa: pa.float64(),
     "theta_amplitude": lambda pa: pa.float64(),
 }
-
-
-def _library(name: str) -> Any:
-    try:
-        return importlib.import_module(name)
-    except ImportError:
-        raise ConfigurationError(INSTALL_HINT) from None

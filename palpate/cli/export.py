@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from palpate.explore.runs.export import FORMATS, export_run
+from palpate.explore.runs.export import COMPRESSIONS, FORMATS, export_run
 
 __all__ = ["add_export"]
 
@@ -24,6 +24,13 @@ def add_export(sub: argparse._SubParsersAction) -> None:
     export.add_argument("directory", metavar="RUN_DIR")
     export.add_argument("--format", choices=FORMATS, default="hdf5")
     export.add_argument(
+        "--compression",
+        choices=COMPRESSIONS,
+        default="gzip",
+        help="HDF5 filter (gzip, what every reader has; lzf, h5py's, faster; blosc2-zstd needs "
+        "hdf5plugin to write and to read)",
+    )
+    export.add_argument(
         "--out", metavar="PATH", help="output (default RUN_DIR.h5 or RUN_DIR-dataset/)"
     )
     export.set_defaults(handler=_export)
@@ -33,6 +40,6 @@ def _export(args: argparse.Namespace) -> int:
     run_dir = Path(args.directory)
     default = f"{run_dir.name}.h5" if args.format == "hdf5" else f"{run_dir.name}-dataset"
     out = Path(args.out) if args.out else run_dir.with_name(default)
-    export_run(run_dir, out, args.format)
+    export_run(run_dir, out, args.format, args.compression)
     print(f"export: {run_dir} -> {out} ({args.format})")
     return 0

@@ -1,6 +1,7 @@
 """Exports read back exactly with h5py alone and with pyarrow alone.
 
-Also tests `cli.export` (no test file of its own).
+Also tests `cli.export`, `explore.runs.export_hdf5` and `explore.runs.export_rows` (no test
+files of their own).
 """
 
 import json
@@ -43,29 +44,53 @@ def _recorded(run_dir):
     return run, [run.read_touch(i) for i in range(len(steps))], steps
 
 
-def test_hdf5_holds_every_press_exactly(run_dir, tmp_path):
-    out = export_run(run_dir, tmp_path / "run.h5", "hdf5")
+@pytest.mark.parametrize("compression", ["gzip", "lzf"])
+def test_hdf5_in_robomimics_layout_holds_every_press_bit_for_bit(run_dir, tmp_path, compression):
+    out = export_run(run_dir, tmp_path / "run.h5", "hdf5", compression)
     run, touches, steps = _recorded(run_dir)
+    t = len(steps)
     with h5py.File(out, "r") as h5:
-        assert h5.attrs["format"] == "palpate-export" and h5.attrs["presses"] == len(steps)
-        assert json.loads(h5.attrs["run_json"])["seed"] == 2
-        for touch, step in zip(touches, steps, strict=True):
-            group = h5[f"presses/{step['index']:05d}"]
-            assert (group.attrs["x_mm"], group.attrs["y_mm"]) == (touch.x, touch.y)
-            assert group.attrs["phase"] == step["phase"]
-            assert group["depth"].attrs["units"] == "mm"
-            np.testing.assert_array_equal(group["depth"][()], touch.depth)
-            np.testing.assert_array_equal(group["valid"][()], touch.valid)
-            np.testing.assert_array_equal(group["labels"][()], touch.observations.labels)
-            np.testing.assert_array_equal(group["observations"][()], touch.observations.xy)
-            np.testing.assert_array_equal(group["cloud"][()], touch.cloud)
-            assert dict(group["metrics"].attrs) | {"units": None} == step["metrics"] | {
-                "units": None
-            }
-        assert [h5[f"presses/{i:05d}"].attrs["chosen_by"] for i in range(len(steps))][3] == (
-            "operator"
-        )
-        np.testing.assert_array_equal(h5["truth/clusters"][()], run.read_truth().clusters)
+        assert h5.attrs["format"] == "palpate-robomimic" and h5["data"].attrs["total"] == t
+        env = json.loads(h5["data"].attrs["env_args"])
+        assert env["type"] == 2 and env["env_kwargs"]["seed"] == 2
+        demo = h5["data/demo_0"]
+        assert demo.attrs["num_samples"] == t and json.loads(demo.attrs["run_json"])["seed"] == 2
+        assert list(h5["mask/train"][()]) == [b"demo_0"]
+        depth = demo["obs/depth_mm"]
+        assert depth.shape == (t, *touches[0].depth.shape) and depth.dtype == np.float32
+        assert depth.chunks == (1, *touches[0].depth.shape) and depth.compression == compression
+        stacked = np.stack([touch.depth for touch in touches])
+        assert np.array_equal(depth[()].view(np.uint32), stacked.view(np.uint32))
+        np.testing.assert_array_equal(demo["obs/valid"][()], [x.valid for x in touches])
+        reference = demo["reference_depth_mm"][()]
+        assert np.array_equal(reference.view(np.uint32), touches[0].reference.view(np.uint32))
+        np.testing.assert_array_equal(demo["obs/position_mm"][()], [(x.x, x.y) for x in touches])
+        np.testing.assert_array_equal(demo["actions"][()], [(s["x"], s["y"]) for s in steps])
+        assert demo["actions"].shape == (t, 2)
+        assert list(demo["dones"][()]) == [0] * (t - 1) + [1]
+        ce = np.array([s["metrics"]["ce_clusters"] for s in steps])
+        expected = np.concatenate([[np.log(2.0)], ce[:-1]]) - ce
+        np.testing.assert_array_equal(demo["rewards"][()], expected)
+        np.testing.assert_array_equal(demo["metrics/ce_clusters"][()], ce)
+        assert [p.decode() for p in demo["phase"][()]] == [s["phase"] for s in steps]
+        assert [b.decode() for b in demo["chosen_by"][()]].count("operator") == 1
+        press = demo["training/press"][()]
+        for index, touch in enumerate(touches):
+            np.testing.assert_array_equal(
+                demo["training/xy_mm"][press == index], touch.observations.xy
+            )
+            np.testing.assert_array_equal(
+                demo["training/labels"][press == index], touch.observations.labels
+            )
+            start, stop = demo["cloud/offsets"][index : index + 2]
+            np.testing.assert_array_equal(demo["cloud/points_mm"][start:stop], touch.cloud)
+        np.testing.assert_array_equal(demo["truth/clusters"][()], run.read_truth().clusters)
+
+
+def test_hdf5_compression_is_checked_before_anything_is_written(run_dir, tmp_path):
+    with pytest.raises(ConfigurationError, match="unknown HDF5 compression 'bzip9'"):
+        export_run(run_dir, tmp_path / "x.h5", "hdf5", "bzip9")
+    assert not (tmp_path / "x.h5").exists()
 
 
 def test_parquet_dataset_holds_every_press_exactly(run_dir, tmp_path):
