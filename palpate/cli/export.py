@@ -1,4 +1,4 @@
-"""``palpate export``: a recorded run as an HDF5 file or a Hugging Face-style Parquet dataset.
+"""``palpate export``: a recorded run as robomimic-style HDF5 or a LeRobot v3.0 dataset.
 
 Nothing is run; the run directory is read as it is (finished or not).
 """
@@ -17,9 +17,10 @@ def add_export(sub: argparse._SubParsersAction) -> None:
     """Add ``export``."""
     export = sub.add_parser(
         "export",
-        help="export a run directory to HDF5 or a Parquet dataset (needs the [export] extra)",
+        help="export a run directory to HDF5 or a LeRobot dataset (needs the [export] extra)",
         description="Write a run directory's presses (depth images, poses, labels, metrics) as "
-        "an HDF5 file (one group per press) or a Hugging Face-style Parquet dataset folder.",
+        "an HDF5 file in robomimic's layout or a LeRobot v3.0 dataset folder (Parquet; "
+        "'parquet' is the same).",
     )
     export.add_argument("directory", metavar="RUN_DIR")
     export.add_argument("--format", choices=FORMATS, default="hdf5")
@@ -31,14 +32,14 @@ def add_export(sub: argparse._SubParsersAction) -> None:
         "hdf5plugin to write and to read)",
     )
     export.add_argument(
-        "--out", metavar="PATH", help="output (default RUN_DIR.h5 or RUN_DIR-dataset/)"
+        "--out", metavar="PATH", help="output (default RUN_DIR.h5 or RUN_DIR-lerobot/)"
     )
     export.set_defaults(handler=_export)
 
 
 def _export(args: argparse.Namespace) -> int:
     run_dir = Path(args.directory)
-    default = f"{run_dir.name}.h5" if args.format == "hdf5" else f"{run_dir.name}-dataset"
+    default = f"{run_dir.name}.h5" if args.format == "hdf5" else f"{run_dir.name}-lerobot"
     out = Path(args.out) if args.out else run_dir.with_name(default)
     export_run(run_dir, out, args.format, args.compression)
     print(f"export: {run_dir} -> {out} ({args.format})")

@@ -1,7 +1,7 @@
-"""Exports read back exactly with h5py alone and with pyarrow alone.
+"""Exports read back exactly: robomimic-style HDF5 with h5py, the LeRobot dataset with pyarrow.
 
-Also tests `cli.export`, `explore.runs.export_hdf5` and `explore.runs.export_rows` (no test
-files of their own).
+Also tests `cli.export`, `explore.runs.export_hdf5`, `explore.runs.export_lerobot` and
+`explore.runs.export_rows` (no test files of their own).
 """
 
 import json
@@ -15,6 +15,7 @@ from palpate.explore.episode import run_episode
 from palpate.explore.method.policies import ProposedPolicy
 from palpate.explore.method.settings import Budget, EpisodeSettings
 from palpate.explore.runs.export import export_run
+from palpate.explore.runs.export_lerobot import TASK
 from palpate.explore.runs.journal import RunDirectory
 from palpate.explore.views.operator import ScriptedOperator, SteeredPolicy
 from tests.explore.analytic_rig import DiscRig, cluster_centres
@@ -93,26 +94,96 @@ def test_hdf5_compression_is_checked_before_anything_is_written(run_dir, tmp_pat
     assert not (tmp_path / "x.h5").exists()
 
 
-def test_parquet_dataset_holds_every_press_exactly(run_dir, tmp_path):
-    out = export_run(run_dir, tmp_path / "dataset", "parquet")
+@pytest.fixture(scope="module")
+def lerobot_dir(run_dir, tmp_path_factory):
+    return export_run(run_dir, tmp_path_factory.mktemp("lerobot") / "dataset", "lerobot")
+
+
+def _same_bits(a, b):
+    return np.array_equal(np.asarray(a).view(np.uint32), np.asarray(b).view(np.uint32))
+
+
+def test_lerobot_layout_holds_every_press_in_fixed_size_columns(run_dir, lerobot_dir):
     _, touches, steps = _recorded(run_dir)
-    table = parquet.read_table(out / "data" / "train-00000-of-00001.parquet")
-    assert table.num_rows == len(steps)
-    rows = table.to_pylist()
-    for row, touch, step in zip(rows, touches, steps, strict=True):
-        assert (row["index"], row["phase"], row["x_mm"], row["y_mm"]) == (
-            step["index"],
-            step["phase"],
-            touch.x,
-            touch.y,
-        )
-        depth = np.array(row["depth_mm"], dtype=np.float32)
-        assert np.array_equal(depth.view(np.uint32), touch.depth.view(np.uint32))
-        assert row["labels"] == touch.observations.labels.tolist()
-        assert row["metric_ce_clusters"] == step["metrics"]["ce_clusters"]
-    assert [r["chosen_by"] for r in rows].count("operator") == 1
-    card = (out / "README.md").read_text()
-    assert card.startswith("---\nconfigs:") and "data/train-*.parquet" in card
+    t = len(steps)
+    info = json.loads((lerobot_dir / "meta" / "info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["fps"] == 1
+    assert (info["total_episodes"], info["total_frames"], info["total_tasks"]) == (1, t, 1)
+    features = info["features"]
+    assert features["observation.depth"] == {
+        "dtype": "float32",
+        "shape": list(touches[0].depth.shape),
+        "names": ["height", "width"],
+    }
+    assert features["action"]["shape"] == [2] and features["index"]["dtype"] == "int64"
+    data = lerobot_dir / info["data_path"].format(chunk_index=0, file_index=0)
+    table = parquet.read_table(data)
+    assert set(table.column_names) == set(features)
+    depth_type = table.schema.field("observation.depth").type
+    assert depth_type.list_size == touches[0].depth.shape[0]  # fixed-size, not nested lists
+    assert depth_type.value_type.list_size == touches[0].depth.shape[1]
+    columns = table.to_pydict()
+    assert columns["frame_index"] == list(range(t)) == columns["index"]
+    assert set(columns["episode_index"]) == {0} and set(columns["task_index"]) == {0}
+    assert columns["timestamp"] == [float(i) for i in range(t)]
+    assert columns["next.done"] == [False] * (t - 1) + [True]
+    assert columns["action"] == [[s["x"], s["y"]] for s in steps]
+    assert columns["phase"] == [s["phase"] for s in steps]
+    depth = table.column("observation.depth").combine_chunks().flatten().flatten()
+    stacked = np.stack([touch.depth for touch in touches])
+    assert _same_bits(depth.to_numpy().reshape(stacked.shape), stacked)
+    reference = np.load(lerobot_dir / "meta" / "palpate" / "reference_depth_mm.npy")
+    assert _same_bits(reference, touches[0].reference)
+    episodes = parquet.read_table(lerobot_dir / "meta/episodes/chunk-000/file-000.parquet")
+    episode = episodes.to_pylist()[0]
+    assert (episode["length"], episode["dataset_from_index"], episode["dataset_to_index"]) == (
+        t,
+        0,
+        t,
+    )
+    assert episode["data/chunk_index"] == 0 and episode["tasks"] == [TASK]
+    tasks = parquet.read_table(lerobot_dir / "meta" / "tasks.parquet").to_pylist()
+    assert tasks == [{"task_index": 0, "task": TASK}]
+    stats = json.loads((lerobot_dir / "meta" / "stats.json").read_text())
+    xs = [s["x"] for s in steps]
+    assert stats["action"]["min"][0] == min(xs) and stats["action"]["count"] == [t]
+    assert stats["observation.depth"]["mean"][0] == pytest.approx(float(np.mean(stacked)), 1e-6)
+    card = (lerobot_dir / "README.md").read_text()
+    assert "- name: observation.depth\n    dtype:\n      array2_d:" in card
+
+
+def test_datasets_loads_the_lerobot_export_with_the_cards_features(run_dir, lerobot_dir):
+    datasets = pytest.importorskip("datasets", reason="the round trip needs `datasets`")
+    _, touches, steps = _recorded(run_dir)
+    loaded = datasets.load_dataset(str(lerobot_dir), split="train")  # the card's YAML
+    assert isinstance(loaded.features["observation.depth"], datasets.Array2D)
+    assert loaded.features["observation.depth"].shape == touches[0].depth.shape
+    files = str(lerobot_dir / "data" / "*" / "*.parquet")
+    by_parquet = datasets.load_dataset(
+        "parquet", data_files=files, features=loaded.features, split="train"
+    )
+    stacked = np.stack([x.depth for x in touches])
+    for frames in (loaded.with_format("numpy"), by_parquet.with_format("numpy")):
+        assert _same_bits(frames["observation.depth"], stacked)
+    # Without the card, the fixed-size lists still come back as (T, H, W) arrays.
+    plain = datasets.load_dataset("parquet", data_files=files, split="train")
+    assert _same_bits(plain.with_format("numpy")["observation.depth"], stacked)
+    # Python values, not the numpy format (which hands float64 back as float32).
+    scalars = loaded.select_columns(["action", "phase", "next.reward"]).to_dict()
+    assert scalars["action"] == [[s["x"], s["y"]] for s in steps]
+    assert scalars["phase"] == [s["phase"] for s in steps]
+
+
+def test_lerobots_dataset_class_reads_the_export(run_dir, lerobot_dir):
+    lerobot = pytest.importorskip(
+        "lerobot.datasets.lerobot_dataset", reason="LeRobot (and PyTorch) not installed"
+    )
+    _, touches, steps = _recorded(run_dir)
+    dataset = lerobot.LeRobotDataset("palpate/run", root=lerobot_dir)
+    assert dataset.num_frames == len(steps) and dataset.num_episodes == 1
+    frame = dataset[1]
+    assert _same_bits(frame["observation.depth"].numpy(), touches[1].depth)
+    assert frame["task"] == TASK
 
 
 def test_export_refuses_to_overwrite_and_unknown_formats(run_dir, tmp_path, capsys):
