@@ -21,7 +21,6 @@ import numpy as np
 from palpate.explore.errors import ConfigurationError, StorageError
 from palpate.explore.method.gp import probit_average
 from palpate.explore.method.policies import Phase, PlanningState
-from palpate.explore.views.pictures import grid_pixels
 
 if TYPE_CHECKING:
     import rerun
@@ -40,8 +39,13 @@ SPAWN = "spawn"
 _DEPTH_UNITS_PER_MM = 100.0
 _DEPTH_UNITS_PER_M = 1000.0 * _DEPTH_UNITS_PER_MM
 _MAP_LEVELS = 65535.0
-_PHASE_RGB = {"prior": (230, 230, 230), "exploration": (0, 200, 255), "mapping": (255, 120, 0)}
-_CHOSEN_RGB = (255, 40, 40)
+# The figures' press colours (figure_maps.py) and colour maps (cividis p, viridis variance).
+_PHASES = ("prior", "exploration", "mapping")
+_PHASE_RGB = {"prior": (255, 255, 255), "exploration": (230, 159, 0), "mapping": (86, 180, 233)}
+_CHOSEN_RGB = (213, 94, 0)
+_PROBABILITY_MAP, _VARIANCE_MAP = cv2.COLORMAP_CIVIDIS, cv2.COLORMAP_VIRIDIS
+_VARIANCE_DECADES_FLOOR = 1e-5  # the variance image spans prior variance x [1e-5, 1]
+_LIFT_MM = 0.5  # presses drawn just above the truth mask, so it does not hide them
 
 
 def _rerun() -> Any:
@@ -86,6 +90,7 @@ class Viewer:
         # it warn and rename the id with a hash of its own.
         self.application_id = re.sub(r"[^\w .-]", "-", name)
         self.stream: rerun.RecordingStream = rr.RecordingStream(self.application_id)
+        self.labels: list[str] = []
         if self.target == SPAWN:
             _refuse_without_display()
             self.stream.spawn()
@@ -110,8 +115,15 @@ class Viewer:
     def episode(
         self, label: str, metric_step_mm: float = 0.5, topography_every: int = 8
     ) -> LiveView:
-        """An observer that logs one episode under the entity ``label`` (see `LiveView`)."""
-        return LiveView(self, label, metric_step_mm, topography_every)
+        """An observer that logs one episode under the entity ``label`` (see `LiveView`).
+
+        The viewer's layout is sent again with a tab for this episode beside the others.
+        """
+        view = LiveView(self, label, metric_step_mm, topography_every)
+        if view.root not in self.labels:
+            self.labels.append(view.root)
+            self.stream.send_blueprint(blueprint(self.labels), make_active=True, make_default=True)
+        return view
 
     def close(self) -> None:
         """Flush everything logged and close the sink (an .rrd file is complete after this)."""
@@ -124,23 +136,75 @@ def open_viewer(target: str | None, name: str = "palpate") -> Viewer | None:
     return None if target is None else Viewer(target, name)
 
 
+def blueprint(labels: Sequence[str]) -> Any:
+    """The viewer's layout: per episode a tab with the sensor, the maps, the plate and curves."""
+    rrb = _rerun().blueprint
+    tabs = [_episode_layout(rrb, label) for label in labels]
+    root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
+    return rrb.Blueprint(root, collapse_panels=False)
+
+
+def _episode_layout(rrb: Any, label: str) -> Any:
+    """One episode: sensor and log | probability, variance | the plate in mm and the curves."""
+    root = f"/{label}"
+    curves = [
+        rrb.TimeSeriesView(
+            origin=f"{root}/metrics",
+            contents=[f"{root}/metrics/{name}" for name in names],
+            name=title,
+        )
+        for title, names in _CURVES
+    ]
+    curves.append(rrb.TimeSeriesView(origin=f"{root}/gp", name="GP theta"))
+    return rrb.Horizontal(
+        rrb.Vertical(
+            rrb.Spatial2DView(origin=f"{root}/sensor", name=f"{label}: sensor"),
+            rrb.TextLogView(origin=f"{root}/log", name="presses"),
+            row_shares=[3, 1],
+        ),
+        rrb.Vertical(
+            rrb.Spatial2DView(origin=f"{root}/maps/probability", name="probability p"),
+            rrb.Spatial2DView(origin=f"{root}/maps/variance", name="latent variance (log)"),
+        ),
+        rrb.Vertical(
+            rrb.Spatial3DView(origin=f"{root}/workspace", name="plate, mm (presses by phase)"),
+            rrb.Tabs(*curves),
+        ),
+        column_shares=[1, 2, 2],
+        name=label,
+    )
+
+
+# The curves, grouped by scale (one plot of AP beside mm^2 would flatten the AP to a line).
+_CURVES = (
+    ("finding the beads", ("ap_clusters", "iou_clusters", "recall_groups")),
+    ("cross-entropy", ("ce_clusters", "ce_beads", "null_ce_clusters")),
+    ("variance", ("var_max", "var_mean")),
+    ("height MSE, mm^2", ("mse_height",)),
+    ("false positives, mm^2", ("fp_area_mm2",)),
+)
+
+
 class LiveView:
     """Logs an episode press by press under one entity (an episode observer).
 
     Entities under ``LABEL/`` on the ``press`` timeline (presses done):
 
-    - ``sensor/depth``, ``sensor/deformation/image``: the depth image and its thresholded
-      deformation (mm, as 16-bit PNG in 0.01 mm), ``sensor/deformation/clusters`` and
-      ``.../hulls``: the detected clusters' centroids and convex hulls (pixels);
-    - ``plate/...`` in metric-grid pixels, +y up: ``truth`` (the clusters mask, when known),
-      ``candidates`` (those left for the next press, coloured by its objective), ``chosen`` (this
-      press), ``presses`` (all so far, coloured and labelled by phase), ``proposal`` (the top
-      candidates shown to an operator);
-    - ``maps/probability``, ``maps/variance``: the maps on the metric grid (+y up);
+    - ``sensor/depth``, ``sensor/deformation``: the depth image and its thresholded deformation
+      (mm, as 16-bit PNG in 0.01 mm), ``sensor/deformation/clusters`` and ``.../hulls``: the
+      detected clusters' centroids and convex hulls (pixels);
+    - ``maps/probability``, ``maps/variance``: the maps as images (+y up) in the figures'
+      colour maps (cividis over [0, 1]; viridis over five decades of the prior variance);
+    - ``workspace/...`` in mm in the plate's frame (origin at the plate's corner, z up):
+      ``outline`` (the workspace), ``truth`` (the clusters mask, when known), ``presses`` (all
+      so far, coloured and labelled by phase), ``chosen`` (this press), ``candidates`` (those
+      left for the next press, coloured by its objective), ``proposal`` (the top candidates
+      shown to an operator), ``topography/fused`` (the fused height map, every
+      ``topography_every`` presses and at the last) and ``topography/truth``;
     - ``gp/theta_length_mm``, ``gp/theta_amplitude``, ``metrics/NAME``: curves over the presses;
-    - ``topography/fused``: the fused height map as a 3-D point cloud (mm), every
-      ``topography_every`` presses and at the last; ``topography/truth``: the true bead height
-      (static, when known); ``log``: one line per press.
+      ``log``: one line per press.
+
+    The `Viewer` sends the layout (`blueprint`) that arranges these.
 
     Args:
         viewer: The recording.
@@ -196,15 +260,14 @@ class LiveView:
     def proposal(self, state: PlanningState, points: Sequence[tuple[float, float]]) -> None:
         """Show the candidates offered to an operator before press ``state.step``, numbered."""
         self.stream.set_time(TIMELINE, sequence=state.step)
-        grid = state.workspace.grid(self.metric_step_mm)
-        pixels = grid_pixels(np.array(points).reshape(-1, 2), grid)
+        mm = _on_plate(np.array(points).reshape(-1, 2), _LIFT_MM)
         self.stream.log(
-            self.path("plate", "proposal"),
-            self.rr.Points2D(
-                pixels,
-                radii=4.0,
-                colors=[_CHOSEN_RGB] * len(pixels),
-                labels=[str(i + 1) for i in range(len(pixels))],
+            self.path("workspace", "proposal"),
+            self.rr.Points3D(
+                mm,
+                radii=2.0,
+                colors=[_CHOSEN_RGB] * len(mm),
+                labels=[str(i + 1) for i in range(len(mm))],
                 show_labels=True,
             ),
         )
@@ -212,20 +275,33 @@ class LiveView:
     # ------------------------------------------------------------------ parts
 
     def _log_static(self, episode: Episode) -> None:
-        rr, grid = self.rr, episode.grid
-        nx, ny = grid.xs.size, grid.ys.size
-        outline = [[0, 0], [nx, 0], [nx, ny], [0, ny], [0, 0]]
-        self.stream.log(self.path("plate", "outline"), rr.LineStrips2D([outline]), static=True)
+        rr, workspace = self.rr, episode.workspace
+        frame = self.path("workspace")
+        self.stream.log(frame, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.stream.log(frame, _phase_classes(rr), static=True)
+        x0, x1, y0, y1 = workspace.x_min, workspace.x_max, workspace.y_min, workspace.y_max
+        outline = [[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0], [x0, y0, 0]]
+        self.stream.log(
+            self.path("workspace", "outline"),
+            rr.LineStrips3D([outline], colors=[(200, 200, 200)], labels=["workspace, mm"]),
+            static=True,
+        )
         truth = episode.truth
         if truth is not None:
-            mask = np.flipud(truth.clusters).astype(np.uint8) * 255
-            self.stream.log(self.path("plate", "truth"), rr.Image(mask), static=True)
+            grid = episode.grid
+            iy, ix = np.nonzero(truth.clusters)
+            cells = np.column_stack([grid.xs[ix], grid.ys[iy]])
+            self.stream.log(
+                self.path("workspace", "truth"),
+                rr.Points3D(_on_plate(cells), radii=0.25, colors=[(90, 90, 90)]),
+                static=True,
+            )
             iy, ix = np.nonzero(truth.height)
             heights = truth.height[iy, ix]
             points = np.column_stack([grid.xs[ix], grid.ys[iy], heights]).astype(np.float32)
             self.stream.log(
-                self.path("topography", "truth"),
-                rr.Points3D(points, radii=0.2, colors=[(120, 120, 120)] * len(points)),
+                self.path("workspace", "topography", "truth"),
+                rr.Points3D(points, radii=0.2, colors=[(120, 120, 120)]),
                 static=True,
             )
         self._static_done = True
@@ -233,9 +309,9 @@ class LiveView:
     def _log_sensor(self, step: Step) -> None:
         assert step.touch is not None and step.perception is not None
         rr, touch, perception = self.rr, step.touch, step.perception
-        for name, image in (("depth", touch.depth), ("deformation/image", perception.deformation)):
+        for name, image in (("depth", touch.depth), ("deformation", perception.deformation)):
             self.stream.log(
-                self.path("sensor", *name.split("/")),
+                self.path("sensor", name),
                 rr.EncodedDepthImage(
                     _png16(image * _DEPTH_UNITS_PER_MM),
                     media_type="image/png",
@@ -251,23 +327,21 @@ class LiveView:
         self.stream.log(self.path("sensor", "deformation", "hulls"), rr.LineStrips2D(hulls))
 
     def _log_plate(self, episode: Episode, chosen: tuple[float, float]) -> None:
-        rr, grid = self.rr, episode.grid
+        rr = self.rr
         phases = [record.phase for record in episode.records]
-        presses = grid_pixels(np.array(episode.presses).reshape(-1, 2), grid)
         self.stream.log(
-            self.path("plate", "presses"),
-            rr.Points2D(
-                presses,
-                radii=2.0,
-                colors=[_PHASE_RGB.get(p, (255, 255, 255)) for p in phases],
-                labels=phases,
+            self.path("workspace", "presses"),
+            rr.Points3D(
+                _on_plate(np.array(episode.presses).reshape(-1, 2), _LIFT_MM),
+                radii=1.5,
+                class_ids=[_PHASES.index(p) if p in _PHASES else len(_PHASES) for p in phases],
             ),
         )
         self.stream.log(
-            self.path("plate", "chosen"),
-            rr.Points2D(
-                grid_pixels(np.array([chosen]), grid),
-                radii=4.0,
+            self.path("workspace", "chosen"),
+            rr.Points3D(
+                _on_plate(np.array([chosen]), 2 * _LIFT_MM),
+                radii=3.0,
                 colors=[_CHOSEN_RGB],
                 labels=[phases[-1]],
                 show_labels=True,
@@ -275,7 +349,7 @@ class LiveView:
         )
         state = episode.state
         if state is None:
-            self.stream.log(self.path("plate", "candidates"), rr.Clear(recursive=False))
+            self.stream.log(self.path("workspace", "candidates"), rr.Clear(recursive=False))
             return
         available = state.candidates.available
         mean, var = state.latent_on_candidates()
@@ -285,43 +359,66 @@ class LiveView:
         iy, ix = np.nonzero(available)
         cgrid = state.candidates.grid
         points = np.column_stack([cgrid.xs[ix], cgrid.ys[iy]])
-        levels = np.rint(255 * np.clip(objective[iy, ix], 0, 1)).astype(np.uint8)
-        colours = cv2.applyColorMap(levels.reshape(-1, 1), cv2.COLORMAP_VIRIDIS)[:, 0, ::-1]
+        colours = _colours(np.clip(objective[iy, ix], 0, 1), cv2.COLORMAP_VIRIDIS)
         self.stream.log(
-            self.path("plate", "candidates"),
-            rr.Points2D(grid_pixels(points, grid), radii=0.8, colors=colours),
+            self.path("workspace", "candidates"),
+            rr.Points3D(_on_plate(points), radii=0.6, colors=colours),
         )
 
     def _log_maps(self, episode: Episode) -> None:
         probability, variance = episode.maps()
         prior_variance = max(episode.gp.theta[1] ** 2, 1e-12)
-        for name, values, top, colormap in (
-            ("probability", probability, 1.0, "viridis"),
-            ("variance", variance, prior_variance, "inferno"),
-        ):
-            # 16-bit PNG over [0, top]: the viewer shows the value itself (units / meter).
-            units = _MAP_LEVELS / top
-            self.stream.log(
-                self.path("maps", name),
-                self.rr.EncodedDepthImage(
-                    _png16(np.flipud(values) * units),
-                    media_type="image/png",
-                    meter=units,
-                    colormap=colormap,
-                    depth_range=(0.0, top),
-                ),
-            )
+        self.stream.log(
+            self.path("maps", "probability"),
+            self.rr.Image(_coloured(np.flipud(probability), _PROBABILITY_MAP)),
+        )
+        # The figures' log scale: the variance falls by orders of magnitude as presses come.
+        floor = prior_variance * _VARIANCE_DECADES_FLOOR
+        scaled = np.log(np.clip(variance, floor, prior_variance) / floor) / np.log(
+            1 / _VARIANCE_DECADES_FLOOR
+        )
+        self.stream.log(
+            self.path("maps", "variance"),
+            self.rr.Image(_coloured(np.flipud(scaled), _VARIANCE_MAP)),
+        )
 
     def _log_topography(self, episode: Episode) -> None:
         points = episode.height.points().astype(np.float32)
         heights = points[:, 2] if len(points) else np.zeros(0, np.float32)
         top = max(float(heights.max()) if heights.size else 0.0, 1e-6)
-        levels = np.rint(255 * np.clip(heights / top, 0, 1)).astype(np.uint8)
-        colours = cv2.applyColorMap(levels.reshape(-1, 1), cv2.COLORMAP_TURBO)[:, 0, ::-1]
+        colours = _colours(np.clip(heights / top, 0, 1), cv2.COLORMAP_VIRIDIS)
         self.stream.log(
-            self.path("topography", "fused"),
+            self.path("workspace", "topography", "fused"),
             self.rr.Points3D(points, radii=0.25, colors=colours.reshape(-1, 3)),
         )
+
+
+def _phase_classes(rr: Any) -> Any:
+    """The presses' classes: one per phase, in the figures' colours and names."""
+    infos = [
+        rr.AnnotationInfo(id=i, label=f"{phase} press", color=_PHASE_RGB[phase])
+        for i, phase in enumerate(_PHASES)
+    ]
+    infos.append(rr.AnnotationInfo(id=len(_PHASES), label="press", color=(255, 255, 255)))
+    return rr.AnnotationContext(infos)
+
+
+def _on_plate(points_mm: np.ndarray, z_mm: float = 0.0) -> np.ndarray:
+    """``(k, 2)`` workspace points (mm) as ``(k, 3)`` points at height ``z_mm`` over the plate."""
+    points = np.asarray(points_mm, dtype=np.float32).reshape(-1, 2)
+    return np.column_stack([points, np.full(len(points), z_mm, np.float32)])
+
+
+def _colours(values: np.ndarray, colormap: int) -> np.ndarray:
+    """``(k, 3)`` RGB of values in [0, 1] under an OpenCV colour map."""
+    levels = np.rint(255 * np.asarray(values, dtype=float)).astype(np.uint8).reshape(-1, 1)
+    return cv2.applyColorMap(levels, colormap)[:, 0, ::-1].reshape(-1, 3)
+
+
+def _coloured(values: np.ndarray, colormap: int) -> np.ndarray:
+    """An RGB image of a map with values in [0, 1] under an OpenCV colour map."""
+    levels = np.rint(255 * np.clip(np.nan_to_num(values), 0, 1)).astype(np.uint8)
+    return np.ascontiguousarray(cv2.applyColorMap(levels, colormap)[:, :, ::-1])
 
 
 def _png16(units: np.ndarray) -> bytes:

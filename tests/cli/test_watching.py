@@ -30,7 +30,9 @@ def test_run_view_records_an_rrd_and_view_replays_the_run(tmp_path, capsys):
     )
     assert status == 0, err
     verify_rrd(rrd)
-    assert {"/proposed/maps/probability", "/proposed/topography/fused"} <= rrd_entities(rrd)
+    assert {"/proposed/maps/probability", "/proposed/workspace/topography/fused"} <= rrd_entities(
+        rrd
+    )
     assert sorted(p.name for p in (run_dir / "proposed" / "watch").iterdir()) == [
         "latest.png",
         "maps_00003.png",
@@ -93,7 +95,7 @@ def test_ask_with_view_numbers_the_offered_candidates(tmp_path, capsys, monkeypa
     status, _, err = _run(capsys, *argv)
     assert status == 0, err
     verify_rrd(rrd)
-    assert "/proposed/plate/proposal" in rrd_entities(rrd)
+    assert "/proposed/workspace/proposal" in rrd_entities(rrd)
 
 
 def test_ask_says_when_its_input_ended_rather_than_blaming_the_operator(

@@ -1,5 +1,6 @@
 """Reading .rrd files back with Rerun's own CLI (the live view's tests, here and in tests/cli)."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -39,3 +40,17 @@ def verify_rrd(path):
     done = subprocess.run([rerun_cli(), "rrd", "verify", str(path)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return done
+
+
+def rrd_view_origins(path):
+    """The space origins of the views an .rrd file's blueprint lays out."""
+    done = subprocess.run(
+        [rerun_cli(), "rrd", "print", "-vvv", str(path)], capture_output=True, text=True, check=True
+    )
+    kinds = ("[2D]", "[3D]", "[TimeSeries]", "[TextLog]")
+    return {
+        origin
+        for line in done.stdout.splitlines()
+        if any(kind in line for kind in kinds)
+        for origin in re.findall(r"\[(/[\w/.-]*)\]", line)
+    }

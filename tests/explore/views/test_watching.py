@@ -20,7 +20,7 @@ from palpate.explore.runs.journal import RunDirectory
 from palpate.explore.views.operator import OperatorStop, ScriptedOperator, SteeredPolicy
 from palpate.explore.views.watch import MapSnapshots
 from tests.explore.analytic_rig import DiscRig, cluster_centres
-from tests.explore.views.rrd import has_rerun, rerun_cli, rrd_entities, verify_rrd
+from tests.explore.views.rrd import has_rerun, rerun_cli, rrd_entities, rrd_view_origins, verify_rrd
 
 BUDGET = Budget(3, 3, 2)
 SETTINGS = EpisodeSettings(metric_step_mm=2.0, candidate_step_mm=5.0)
@@ -146,23 +146,27 @@ def test_a_policy_without_a_ranking_offers_its_own_choice(tmp_path):
 
 EXPECTED = {
     "sensor/depth",
-    "sensor/deformation/image",
+    "sensor/deformation",
     "sensor/deformation/clusters",
     "sensor/deformation/hulls",
-    "plate/truth",
-    "plate/presses",
-    "plate/chosen",
-    "plate/candidates",
     "maps/probability",
     "maps/variance",
+    "workspace",
+    "workspace/outline",
+    "workspace/truth",
+    "workspace/presses",
+    "workspace/chosen",
+    "workspace/candidates",
+    "workspace/topography/fused",
+    "workspace/topography/truth",
     "gp/theta_length_mm",
     "gp/theta_amplitude",
     "metrics/ce_clusters",
     "metrics/var_max",
-    "topography/fused",
-    "topography/truth",
     "log",
 }
+# The views the blueprint opens on each episode (their origins under /LABEL).
+VIEWS = ("sensor", "maps/probability", "maps/variance", "workspace", "metrics", "gp", "log")
 
 
 def test_a_recorded_run_and_its_replay_hold_every_entity(tmp_path):
@@ -174,7 +178,13 @@ def test_a_recorded_run_and_its_replay_hold_every_entity(tmp_path):
     viewer.close()
     verify_rrd(tmp_path / "live.rrd")
     live = rrd_entities(tmp_path / "live.rrd")
-    assert {f"/proposed/{e}" for e in EXPECTED} <= live
+    episode = {e for e in live if e.startswith("/proposed/")} | ({"/proposed"} & live)
+    assert {f"/proposed/{e}" for e in EXPECTED} == {
+        e for e in episode if not e.startswith("/proposed/metrics/")
+    } | {"/proposed/metrics/ce_clusters", "/proposed/metrics/var_max"}
+    assert "/viewport" in live  # the blueprint went into the recording
+    origins = rrd_view_origins(tmp_path / "live.rrd")
+    assert {f"/proposed/{v}" for v in VIEWS} <= origins
     replayed = Viewer(str(tmp_path / "replay.rrd"))
     replay_run(tmp_path / "run", [replayed.episode("again", SETTINGS.metric_step_mm)])
     replayed.close()
