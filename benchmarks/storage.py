@@ -12,6 +12,8 @@ Writes benchmarks/results/storage.json and prints a table.
 from __future__ import annotations
 
 import argparse
+import bz2
+import importlib
 import io
 import json
 import lzma
@@ -21,7 +23,9 @@ import tempfile
 import time
 import zipfile
 import zlib
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -182,6 +186,117 @@ def encodings(depth: np.ndarray, reference: np.ndarray) -> dict[str, dict[str, o
     return out
 
 
+def _optional(name: str) -> Any:
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        return None
+
+
+def _packers() -> dict[str, tuple[Callable[[np.ndarray], list[bytes]], Callable[..., Any]]]:
+    """Ways to pack one touch's encoded depth planes ``(width, n)`` uint8: pack, unpack one blob.
+
+    Today's is bzip2 over the planes in one block (the touch file's zip member); the others are
+    what a touch file could hold instead: the planes one by one, zstd, Blosc2, stdlib codecs.
+    """
+    out: dict[str, tuple[Callable[[np.ndarray], list[bytes]], Callable[..., Any]]] = {
+        "bzip2, planes in one block (today)": (
+            lambda p: [bz2.compress(p.tobytes(), 9)],
+            bz2.decompress,
+        ),
+        "bzip2, each plane its own block": (
+            lambda p: [bz2.compress(plane.tobytes(), 9) for plane in p],
+            bz2.decompress,
+        ),
+        "deflate -1": (lambda p: [zlib.compress(p.tobytes(), 1)], zlib.decompress),
+        "deflate -6": (lambda p: [zlib.compress(p.tobytes(), 6)], zlib.decompress),
+        "lzma -1": (lambda p: [lzma.compress(p.tobytes(), preset=1)], lzma.decompress),
+    }
+    zstandard = _optional("zstandard")
+    if zstandard is not None:
+        for level in (3, 9):
+            packer = zstandard.ZstdCompressor(level=level)
+            out[f"zstd -{level}, each plane"] = (
+                lambda p, c=packer: [c.compress(plane.tobytes()) for plane in p],
+                zstandard.ZstdDecompressor().decompress,
+            )
+    blosc2 = _optional("blosc2")
+    if blosc2 is not None:
+        for codec, level in (
+            (blosc2.Codec.ZSTD, 5),
+            (blosc2.Codec.LZ4HC, 5),
+            (blosc2.Codec.ZSTD, 9),
+        ):
+            out[f"Blosc2 {codec.name.lower()} -{level}, shuffle"] = (
+                lambda p, c=codec, lv=level: [
+                    blosc2.compress2(
+                        p.tobytes(), codec=c, clevel=lv, filters=[blosc2.Filter.SHUFFLE], typesize=1
+                    )
+                ],
+                blosc2.decompress2,
+            )
+    return out
+
+
+def _raw_packers() -> dict[str, Callable[[np.ndarray], int]]:
+    """Lossless packings of the float32 depth image itself (no encoding): bytes of one image."""
+    out: dict[str, Callable[[np.ndarray], int]] = {}
+    blosc2 = _optional("blosc2")
+    if blosc2 is not None:
+        for name, filters in (
+            ("shuffle", [blosc2.Filter.SHUFFLE]),
+            ("shuffle + bytedelta", [blosc2.Filter.SHUFFLE, blosc2.Filter.BYTEDELTA]),
+        ):
+            out[f"float32, Blosc2 zstd -5, {name}"] = lambda d, f=filters: len(
+                blosc2.compress2(
+                    d.tobytes(), codec=blosc2.Codec.ZSTD, clevel=5, filters=f, typesize=4
+                )
+            )
+    h5py = _optional("h5py")
+    if h5py is not None:
+        out["float32, HDF5 gzip -4 + shuffle"] = lambda d: _h5_bytes(h5py, d)
+    return out
+
+
+def _h5_bytes(h5py: Any, depth: np.ndarray) -> int:
+    with tempfile.TemporaryDirectory() as scratch:
+        path = Path(scratch) / "d.h5"
+        with h5py.File(path, "w") as out:
+            out.create_dataset(
+                "d", data=depth, compression="gzip", compression_opts=4, shuffle=True
+            )
+        return path.stat().st_size
+
+
+def packings(run_dir: Path, presses: int = 16) -> dict[str, dict[str, float]]:
+    """Bytes, pack and unpack ms per press of each packing, on ``presses`` touches of a run.
+
+    Every packing is checked to give the planes back bit for bit; the encode step (the exact
+    integer field, second differences, byte planes) is timed once, as every packing needs it.
+    """
+    run = RunDirectory.open(run_dir)
+    step = max(1, run.touch_count() // presses)
+    touches = [run.read_touch(i) for i in range(0, run.touch_count(), step)][:presses]
+    started = time.perf_counter()
+    planes = [encode_depth(t.depth, t.reference)["depth_code"] for t in touches]
+    encode_ms = 1e3 * (time.perf_counter() - started) / len(touches)
+    out: dict[str, dict[str, float]] = {"encode (every packing)": {"pack_ms": encode_ms}}
+    for name, (pack, unpack) in _packers().items():
+        started = time.perf_counter()
+        blobs = [pack(p) for p in planes]
+        pack_ms = 1e3 * (time.perf_counter() - started) / len(touches)
+        started = time.perf_counter()
+        back = [b"".join(unpack(b) for b in blob) for blob in blobs]
+        unpack_ms = 1e3 * (time.perf_counter() - started) / len(touches)
+        if any(a != p.tobytes() for a, p in zip(back, planes, strict=True)):
+            raise AssertionError(f"{name} did not give the planes back")
+        size = float(np.mean([sum(len(b) for b in blob) for blob in blobs]))
+        out[name] = {"bytes": size, "pack_ms": pack_ms, "unpack_ms": unpack_ms}
+    for name, measure in _raw_packers().items():
+        out[name] = {"bytes": float(np.mean([measure(t.depth) for t in touches]))}
+    return out
+
+
 def sources() -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """One bead press from the testbed (as is, and quantized to 0.01 mm) and the synthetic rig."""
     from palpate.hardware.synthetic import SyntheticFrameSource, depth_from_frames
@@ -207,7 +322,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", default="8,16,128")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument(
+        "--packings",
+        type=Path,
+        metavar="RUN_DIR",
+        help="only compare ways to pack the encoded depth planes, on the touches of RUN_DIR "
+        "(a run with images), into benchmarks/results/storage_packings.json",
+    )
     args = parser.parse_args()
+    if args.packings is not None:
+        _print_packings(packings(args.packings), DEFAULT_OUT.with_name("storage_packings.json"))
+        return
     with tempfile.TemporaryDirectory() as scratch:
         formats = runs(Budget.parse(args.budget), Path(scratch))
     candidates = {name: encodings(*pair) for name, pair in sources().items()}
@@ -238,6 +363,16 @@ def main() -> None:
         for name, row in rows.items():
             print(f"  {name:48s} {row['bytes']:9d} B  exact {row['exact']}")
     print(f"\nwrote {args.out}")
+
+
+def _print_packings(rows: dict[str, dict[str, float]], out: Path) -> None:
+    out.write_text(json.dumps({"machine": platform.platform(), "packings": rows}, indent=2) + "\n")
+    print(f"{'packing':44s} {'bytes':>9s} {'pack ms':>8s} {'unpack ms':>9s}")
+    for name, row in rows.items():
+        size = f"{row['bytes']:9.0f}" if "bytes" in row else f"{'':9s}"
+        times = f"{row.get('pack_ms', float('nan')):8.1f} {row.get('unpack_ms', float('nan')):9.1f}"
+        print(f"{name:44s} {size} {times}")
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

@@ -42,6 +42,27 @@ def test_storage_encodings_measure_and_the_stored_one_is_exact(monkeypatch):
     assert all(row["bytes"] > 0 for row in rows.values())
 
 
+def test_storage_packings_give_the_planes_back_and_today_is_bzip2(monkeypatch, tmp_path):
+    from palpate.explore.episode import run_episode
+    from palpate.explore.method.policies import RandomPolicy
+    from palpate.explore.method.settings import Budget, EpisodeSettings
+    from tests.explore.analytic_rig import DiscRig, cluster_centres
+
+    storage = _load("storage", monkeypatch)
+    run_dir = tmp_path / "run"
+    settings = EpisodeSettings(metric_step_mm=4.0, candidate_step_mm=10.0)
+    rig = DiscRig(cluster_centres(), noise_mm=0.2)
+    run_episode(
+        rig, RandomPolicy(), seed=0, budget=Budget(2, 1, 0), settings=settings, run_dir=run_dir
+    )
+    rows = storage.packings(run_dir, presses=2)  # raises if a packing loses a bit
+    today = rows["bzip2, planes in one block (today)"]
+    assert today["bytes"] > 0 and today["unpack_ms"] > 0
+    assert all(
+        row["bytes"] > 0 for name, row in rows.items() if name.startswith(("bzip2", "deflate"))
+    )
+
+
 def test_speed_sim_times_presses_of_the_default_variant(monkeypatch):
     speed_sim = _load("speed_sim", monkeypatch)
     result = speed_sim.run_variant({"renderer": "rangefinder"}, presses=2)
