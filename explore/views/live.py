@@ -412,7 +412,8 @@ def _on_plate(points_mm: np.ndarray, z_mm: float = 0.0) -> np.ndarray:
 def _colours(values: np.ndarray, colormap: int) -> np.ndarray:
     """``(k, 3)`` RGB of values in [0, 1] under an OpenCV colour map."""
     levels = np.rint(255 * np.asarray(values, dtype=float)).astype(np.uint8).reshape(-1, 1)
-    return cv2.applyColorMap(levels, colormap)[:, 0, ::-1].reshape(-1, 3)
+    coloured = np.asarray(cv2.applyColorMap(levels, colormap), dtype=np.uint8)
+    return coloured[:, 0, ::-1].reshape(-1, 3)
 
 
 def _coloured(values: np.ndarray, colormap: int) -> np.ndarray:

@@ -160,3 +160,14 @@ def test_report_as_markdown_is_pipe_tables(capsys):
     assert lines[0] == "1 episode over 1 configuration"
     assert lines[2].startswith("| policy | presses | AP +16 |") and lines[3].startswith("|---|")
     assert "| stage | total s | share |" in lines
+
+
+def test_bench_as_json_prints_the_tables_alone_on_stdout(tmp_path, capsys):
+    sweep = str(tmp_path / "sweep")
+    assert _bench(capsys, "--configs", "c01", *SMALL, "--out", sweep)[0] == 0
+    status, out, err = _bench(
+        capsys, "--configs", "c01", *SMALL, "--out", sweep, "--format", "json"
+    )
+    assert status == 0 and "episode" in err and "wall time" in err  # the header went to stderr
+    summary = json.loads(out)["tables"][0]
+    assert summary["key"] == "summary" and summary["rows"][0]["row"] == "random"
