@@ -208,3 +208,20 @@ def test_a_gap_in_the_presses_is_refused_not_exported_in_part(run_dir, tmp_path)
     with pytest.raises(DataError, match=r"00003\.npz is missing or damaged, and \d+ presses"):
         export_run(copy, tmp_path / "gap.h5", "hdf5")
     assert not (tmp_path / "gap.h5").exists()
+
+
+def test_a_run_without_images_exports_its_presses_and_no_image_keys(tmp_path):
+    run_dir = tmp_path / "run"
+    settings = EpisodeSettings(metric_step_mm=4.0, candidate_step_mm=10.0, save_images=False)
+    rig = DiscRig(cluster_centres(), noise_mm=0.2)
+    run_episode(
+        rig, ProposedPolicy(), seed=1, budget=Budget(2, 1, 0), settings=settings, run_dir=run_dir
+    )
+    with h5py.File(export_run(run_dir, tmp_path / "r.h5", "hdf5"), "r") as h5:
+        demo = h5["data/demo_0"]
+        assert set(demo["obs"]) == {"clusters", "position_mm", "press_depth_mm"}
+        assert "reference_depth_mm" not in demo and demo.attrs["num_samples"] == 3
+    folder = export_run(run_dir, tmp_path / "lr", "lerobot")
+    features = json.loads((folder / "meta" / "info.json").read_text())["features"]
+    assert "observation.depth" not in features and "observation.state" in features
+    assert parquet.read_table(folder / "data/chunk-000/file-000.parquet").num_rows == 3
