@@ -79,8 +79,8 @@ def test_export_hdf5_holds_every_press_of_the_sample(sample, capsys):
     run, _ = sample
     assert main(["export", str(run), "--format", "hdf5", "--out", str(run.with_suffix(".h5"))]) == 0
     with h5py.File(run.with_suffix(".h5"), "r") as f:
-        assert len(f["presses"]) == 12
-        assert f["presses/00000/depth"].shape == (640, 640)
+        assert f["data/demo_0"].attrs["num_samples"] == 12
+        assert f["data/demo_0/obs/depth_mm"].shape == (12, 640, 640)
 
 
 @pytest.mark.skipif(not _has("rerun"), reason="needs the [viz] extra (rerun-sdk)")
