@@ -6,6 +6,12 @@ then prints AP and bead groups found at +8 .. +64 with the pairs won against the
 random, the presses until every group is felt, and the empty plate's false-group rate.
 
     python benchmarks/search.py [--seeds 2] [--empty-seeds 33] [--workers 1] [--out DIR]
+
+A mechanism in isolation: ``--families dense,clusters --family-seed 7`` runs only those families'
+plates drawn from a tuning seed (never `NEW_HELDOUT_SEED` or a later held-out seed) with the long
+held-out budget, and prints the presses until every group is found at IoU >= 0.5 against the
+raster's and the lone beads against the coverage bound (heldout.py's tables). ``--variant
+LABEL=METHOD:attr=value,...`` adds a setting of a method under a label for this run only (inline).
 """
 
 from __future__ import annotations
@@ -19,12 +25,12 @@ from pathlib import Path
 import numpy as np
 from common import ROOT, commit
 
-from palpate.explore.method.catalog import PolicySpec
+from palpate.explore.method.catalog import METHODS, Method, PolicySpec
 from palpate.explore.method.settings import Budget, EpisodeSettings
 from palpate.explore.sweeps.compare import at_mark, compare
 from palpate.explore.sweeps.experiment import EpisodeSummary, SweepPlan, SweepResult, run_sweep
 from palpate.sim import sim_rig
-from palpate.sim.families import family_set
+from palpate.sim.families import HELDOUT_SEED, NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, family_set
 from palpate.sim.plate import bundled_configurations
 
 BUDGET = Budget(8, 16, 48)
@@ -98,15 +104,67 @@ def false_groups(result: SweepResult) -> list[str]:
     return lines
 
 
+def add_variant(text: str) -> str:
+    """Register ``LABEL=METHOD:attr=value,...`` as a method of this process; return the label."""
+    label, _, rest = text.partition("=")
+    base, _, assignments = rest.partition(":")
+    method = METHODS[base]
+    values: dict[str, float | bool] = {}
+    for item in filter(None, assignments.split(",")):
+        key, _, value = item.partition("=")
+        values[key] = value == "true" if value in ("true", "false") else float(value)
+
+    def make(spec: PolicySpec, _method: Method = method, _values: dict = values):
+        policy = _method.make(spec)
+        for key, value in _values.items():
+            setattr(policy, key, value)
+        return policy
+
+    METHODS[label] = Method(f"{base} with {assignments}", make, method.fixed, method.uses_rule)
+    return label
+
+
+def families_run(args: argparse.Namespace, specs: list[PolicySpec]) -> None:
+    """The chosen families of a tuning seed, long budget: heldout.py's per-family tables."""
+    from heldout import large_objects, lone_beads  # the held-out benchmark's own tables
+
+    if args.family_seed in (NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED):
+        raise SystemExit(f"seed {args.family_seed} is a held-out set's: not for tuning")
+    families = tuple(args.families.split(","))
+    drawn = family_set(args.family_seed, args.per_family, families)
+    texts = {n: c.to_text() for n, c in drawn.items()}
+    budget = Budget(*(int(v) for v in args.budget.split(",")))
+    settings = EpisodeSettings(save_images=False)
+    plan = SweepPlan(texts, specs, range(args.seeds), budget, settings)
+    out = args.out / f"families-{args.family_seed}"
+    result = run_sweep(plan, out, sim_rig, engine="inline")
+    lines = [f"commit `{commit()}`, {', '.join(drawn)} (seed {args.family_seed}) x {args.seeds}"]
+    for best in [s.key for s in specs if s.key != "raster"]:
+        large, _ = large_objects(result, best)
+        lone, _ = lone_beads(result, best)
+        lines += ["", f"best = {best}", *large, "", *lone]
+    lines += ["", *leaderboard(result)]
+    print("\n".join(lines))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--families", default="", help="only these families (a tuning seed's)")
+    parser.add_argument("--family-seed", type=int, default=HELDOUT_SEED)
+    parser.add_argument("--per-family", type=int, default=2)
+    parser.add_argument("--budget", default="8,16,112", help="P,E,M of a --families run")
+    parser.add_argument("--variant", action="append", default=[], help="LABEL=METHOD:a=v,...")
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--empty-seeds", type=int, default=33)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "search")
     parser.add_argument("--policies", default=",".join(POLICIES))
     args = parser.parse_args()
-    specs = [PolicySpec(p) for p in args.policies.split(",") if p]
+    labels = [add_variant(v) for v in args.variant]
+    specs = [PolicySpec(p) for p in [*args.policies.split(","), *labels] if p]
+    if args.families:
+        families_run(args, specs)
+        return
     settings = EpisodeSettings(save_images=False)
     tuning = SweepPlan(tuning_plates(), specs, range(args.seeds), BUDGET, settings)
     empty = {"empty": family_set(1, 1, ("empty",))["empty-0"].to_text()}

@@ -19,9 +19,11 @@ __all__ = [
     "FIRST_FAMILIES",
     "HELDOUT_SEED",
     "NEW_HELDOUT_SEED",
+    "THIRD_HELDOUT_SEED",
     "family_set",
     "generate_family",
     "new_heldout_set",
+    "third_heldout_set",
 ]
 
 # The seed of the first held-out set of the policy benchmark. Its plates have been seen since
@@ -30,6 +32,11 @@ HELDOUT_SEED = 2026
 # The seed of the fresh held-out set, every family (the three added after the policies were
 # written too). Run the methods on it once, after every method and setting is fixed.
 NEW_HELDOUT_SEED = 61_803
+# The seed of the third held-out set (issue 19's second fresh round), chosen before any plate of
+# it was drawn: run once, after the methods, their settings and the best policy were fixed. It
+# has more single and sparse plates (`third_heldout_set`): two plates each could not rank
+# lone-bead search.
+THIRD_HELDOUT_SEED = 14_142
 
 # 5 x 5 capitals, drawn top row first; "#" is a bead.
 _FONT = {
@@ -270,3 +277,23 @@ def family_set(
 def new_heldout_set(per_family: int = 2) -> dict[str, BeadConfiguration]:
     """The fresh held-out set: ``per_family`` plates of every family under `NEW_HELDOUT_SEED`."""
     return family_set(NEW_HELDOUT_SEED, per_family, tuple(FAMILIES))
+
+
+def third_heldout_set(
+    per_family: int = 2, lone_per_family: int = 5
+) -> dict[str, BeadConfiguration]:
+    """The third held-out set under `THIRD_HELDOUT_SEED`: every family, more lone-bead plates.
+
+    ``per_family`` plates of every family but ``single`` and ``sparse``, which get
+    ``lone_per_family`` each (plate i of a family depends on the seed, family and i only).
+    """
+    lone = ("single", "sparse")
+    rest = tuple(f for f in FAMILIES if f not in lone)
+    drawn = family_set(THIRD_HELDOUT_SEED, per_family, rest)
+    drawn |= family_set(THIRD_HELDOUT_SEED, lone_per_family, lone)
+    return {name: drawn[name] for name in sorted(drawn, key=_family_order)}
+
+
+def _family_order(name: str) -> tuple[int, int]:
+    family, _, index = name.rpartition("-")
+    return list(FAMILIES).index(family), int(index)

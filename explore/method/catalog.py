@@ -13,6 +13,7 @@ from typing import Any
 
 from palpate.explore.errors import ConfigurationError
 from palpate.explore.method.acquisition import rule_spec, selection_rule
+from palpate.explore.method.footprint_search import FootprintSearchPolicy
 from palpate.explore.method.information import BaldPolicy, TravelAwarePolicy
 from palpate.explore.method.level_set import IlsUcbPolicy, LevelSetPolicy
 from palpate.explore.method.policies import (
@@ -216,6 +217,18 @@ METHODS: dict[str, Method] = {
         "coverage search, then a found group's boundary by expected gain until it is resolved, "
         "lone detections confirmed",
         lambda spec: SearchMapPolicy(name=spec.key),
+        fixed=True,
+    ),
+    "search-footprint": Method(
+        "search-map with probabilistic clearing from the measured footprint P(felt | d): every "
+        "press gains the expected new groups' objects it would feel; no hard clear radius",
+        lambda spec: FootprintSearchPolicy(name=spec.key),
+        fixed=True,
+    ),
+    "search-footprint-inside": Method(
+        "search-footprint that also presses across a found group's likely inside (the raster's "
+        "rows across a block) besides resolving its boundary",
+        lambda spec: FootprintSearchPolicy(inside_weight=0.35, name=spec.key),
         fixed=True,
     ),
     "raster": Method(

@@ -61,6 +61,7 @@ class _Plan:
     tiebreak: np.ndarray
     confirm_tried: np.ndarray
     disputes: np.ndarray
+    felt: np.ndarray | None = None
 
 
 @dataclass
@@ -179,7 +180,7 @@ class SearchMapPolicy:
             lo = np.array([grid.xs[ix].min(), grid.ys[iy].min()])
             hi = np.array([grid.xs[ix].max(), grid.ys[iy].max()])
             sites = _lattice_sites(lo, hi, self.clear_radius_mm * math.sqrt(2.0))
-        coverage = Coverage(sites, self.clear_radius_mm)
+        coverage = self._coverage_of(sites)
         options = press_options(coverage.sites, coverage.pitch_mm)
         inside = np.array([state.workspace.contains(x, y) for x, y in options])
         options = options[inside]
@@ -197,6 +198,10 @@ class SearchMapPolicy:
             np.zeros(k, dtype=np.int64),
         )
         return self._plan
+
+    def _coverage_of(self, sites: np.ndarray) -> Coverage:
+        """The coverage bookkeeping of an episode's sites (a hard clear radius here)."""
+        return Coverage(sites, self.clear_radius_mm)
 
     def _confirmation(
         self, state: PlanningState, plan: _Plan, commit: bool
