@@ -19,14 +19,13 @@ from palpate.explore.method.footprint import Footprint
 from palpate.explore.method.policies import PlanningState
 from palpate.explore.method.search import (
     SearchMapPolicy,
-    _boundary_gain,
     _far_probability,
     _Plan,
     _unpressed,
 )
 from palpate.explore.method.soft_coverage import SoftCoverage, posterior_presence
 
-__all__ = ["DEFAULT_FOOTPRINT", "FootprintSearchPolicy", "search_gain"]
+__all__ = ["DEFAULT_FOOTPRINT", "FootprintSearchPolicy", "boundary_gain", "search_gain"]
 
 # The default sensor's footprint at its 12 mm press (benchmarks/footprint.py, 96 presses an
 # offset, 0-10 mm in 0.5 mm steps). The method may not import the testbed; a test keeps this
@@ -56,6 +55,29 @@ def search_gain(
     return felt @ np.where(searchable, posterior_presence(prior, miss), 0.0)
 
 
+def boundary_gain(
+    felt: np.ndarray, frontier: np.ndarray, p: np.ndarray, miss: np.ndarray, residual: float
+) -> np.ndarray:
+    """``(m,)`` expected boundary sites each option's press resolves, through the footprint.
+
+    A press that feels nothing (chance ``prod_s (1 - p_s P_os)`` over the boundary sites s)
+    resolves the sites it brings down to ``residual`` (``miss_s (1 - P_os) <= residual``); one
+    that feels an object resolves about one site per object it feels (``sum_s p_s P_os``).
+
+    Args:
+        felt: ``(m, k)`` P(a press at option o feels an object at site s).
+        frontier: ``(k,)`` a found group's open boundary sites.
+        p: ``(k,)`` P(object at s).
+        miss: ``(k,)`` P(every press that felt nothing missed an object at s).
+        residual: Miss chance at which a boundary site counts as resolved.
+    """
+    f = np.where(frontier[None, :], felt, 0.0)
+    q = np.clip(p, 0.0, 1.0)
+    nothing = np.exp(np.log1p(-np.clip(f * q[None, :], 0.0, 1.0 - 1e-12)).sum(axis=1))
+    resolved = (f > 0) & (miss[None, :] * (1.0 - f) <= residual)
+    return nothing * resolved.sum(axis=1) + f @ q
+
+
 @dataclass
 class FootprintSearchPolicy(SearchMapPolicy):
     """`SearchMapPolicy` with probabilistic clearing and mapping across a found group.
@@ -66,21 +88,25 @@ class FootprintSearchPolicy(SearchMapPolicy):
       measured P(felt | d). A hole 6 mm from such a press keeps a fifth of its chance (the curve
       feels a bead there 78 % of the time), so it is searched again once fresh ground pays less:
       no hole is written off by a hard radius.
-    - **mapping**: ``map_weight`` times the open boundary sites a press resolves (as
-      `SearchMapPolicy`; a site is open until its miss chance is at most ``residual``), plus
+    - **mapping**: ``map_weight`` times the boundary sites a press is expected to resolve
+      (`boundary_gain`; a boundary site is open until its miss chance is at most
+      ``boundary_residual``), plus
       ``inside_weight`` times the objects of found groups it would feel at sites not yet
       felt (P(felt | d) times the chance a chain of objects joins the site to a found one): a
       press across a found block's inside, where the boundary terms press its edge hole by hole.
 
     Attributes:
         footprint: The sensor's measured footprint at the rig's press depth.
-        residual: Miss chance at which a site counts as ruled out (the stopping rule's
-            resolution: a group is mapped once each boundary site is felt or down to it).
+        residual: Miss chance at which a site counts as ruled out for the search.
+        boundary_residual: Miss chance at which a found group's boundary site counts as
+            resolved: the stopping rule (a group is mapped once each boundary site is felt or
+            down to it; 0.25: one press 6 mm off, where the curve feels a bead 78 % of the time).
         inside_weight: Worth of feeling one more object of a found group, in new objects found.
     """
 
     footprint: Footprint = DEFAULT_FOOTPRINT
     residual: float = 0.05
+    boundary_residual: float = 0.25
     inside_weight: float = 0.0
     name: str = "search-footprint"
 
@@ -88,17 +114,41 @@ class FootprintSearchPolicy(SearchMapPolicy):
         super().__post_init__()
         if not (math.isfinite(self.residual) and 0 < self.residual < 1):
             raise ConfigurationError(f"residual must lie in (0, 1), got {self.residual}")
+        if not (math.isfinite(self.boundary_residual) and 0 < self.boundary_residual < 1):
+            raise ConfigurationError(
+                f"boundary residual must lie in (0, 1), got {self.boundary_residual}"
+            )
         if not (math.isfinite(self.inside_weight) and self.inside_weight >= 0):
             raise ConfigurationError(f"inside weight must be >= 0, got {self.inside_weight}")
 
     def _coverage_of(self, sites: np.ndarray) -> Coverage:
         return SoftCoverage(sites, self.clear_radius_mm, self.footprint, self.residual)
 
-    def _felt(self, plan: _Plan) -> np.ndarray:
-        if plan.felt is None:
+    def _setup(self, state: PlanningState) -> _Plan:
+        plan = super()._setup(state)
+        if plan.felt is None:  # just laid out
             coverage = plan.tracker.coverage
             assert isinstance(coverage, SoftCoverage)
             plan.felt = coverage.felt_probability(plan.options)
+            # Equal gains go to the greedy cover's tiles first: the first pass is the cover's.
+            plan.tiebreak = np.where(plan.tiles, 0, plan.options.shape[0]) + plan.tiebreak
+        return plan
+
+    def boundary(self) -> np.ndarray | None:
+        """``(k,)`` the found groups' boundary sites not resolved yet (None before a press).
+
+        Mapping stops when this is empty: every site next to a found one is felt or down to
+        ``boundary_residual``.
+        """
+        coverage = self.coverage
+        return None if coverage is None else self._boundary(coverage)
+
+    def _boundary(self, coverage: Coverage) -> np.ndarray:
+        assert isinstance(coverage, SoftCoverage)
+        return coverage.near_found() & ~coverage.found & (coverage.miss > self.boundary_residual)
+
+    def _felt(self, plan: _Plan) -> np.ndarray:
+        assert plan.felt is not None  # set by _setup
         return plan.felt
 
     def _scores(self, state: PlanningState, plan: _Plan, p: np.ndarray) -> np.ndarray:
@@ -112,7 +162,10 @@ class FootprintSearchPolicy(SearchMapPolicy):
         prior = _far_probability(state) * apart
         score = search_gain(felt, prior, coverage.miss, ~coverage.found)
         if self.map_weight > 0:
-            score += self.map_weight * _boundary_gain(plan.reach, coverage.frontier(), p)
+            frontier = self._boundary(coverage)
+            score += self.map_weight * boundary_gain(
+                felt, frontier, p, coverage.miss, self.boundary_residual
+            )
         if self.inside_weight > 0 and coverage.found.any():
             unfelt = ~coverage.found & ~coverage.cleared
             score += self.inside_weight * (felt @ np.where(unfelt, joined, 0.0))
@@ -127,6 +180,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
         return {
             **super().describe(),
             "residual": self.residual,
+            "boundary_residual": self.boundary_residual,
             "inside_weight": self.inside_weight,
             "footprint_depth_mm": self.footprint.press_depth_mm,
             "footprint_p_felt": list(self.footprint.p_felt),

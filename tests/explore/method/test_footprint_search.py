@@ -1,0 +1,142 @@
+import numpy as np
+import pytest
+
+from palpate.explore.errors import ConfigurationError
+from palpate.explore.method.catalog import METHODS, PolicySpec
+from palpate.explore.method.footprint import Footprint
+from palpate.explore.method.footprint_search import (
+    DEFAULT_FOOTPRINT,
+    FootprintSearchPolicy,
+    boundary_gain,
+    search_gain,
+)
+from palpate.explore.method.search import SearchMapPolicy
+from palpate.explore.method.settings import Budget
+from palpate.explore.method.soft_coverage import SoftCoverage
+from palpate.sim.params import measured_footprint
+from tests.explore.analytic_rig import hole
+from tests.explore.method.test_search import PlateRig, _presses, _run
+
+# A sensor that feels a bead out to 5 mm only: a press between four holes (6.01 mm) misses them.
+NARROW = Footprint((0.0, 5.0, 5.5), (1.0, 1.0, 0.0), 12.0)
+
+
+class NarrowRig(PlateRig):
+    """The analytic plate rig with a 5 mm footprint (`NARROW`)."""
+
+    def __init__(self, centres):
+        super().__init__(centres)
+        self.contact_mm = 5.0
+
+
+def test_the_default_footprint_is_the_testbeds_measured_one():
+    measured = measured_footprint(12.0)
+    assert DEFAULT_FOOTPRINT.offsets_mm == measured.offsets_mm
+    assert DEFAULT_FOOTPRINT.felt == measured.felt
+    assert DEFAULT_FOOTPRINT.presses == measured.presses
+
+
+def test_search_gain_matches_a_loop_over_options_and_sites():
+    rng = np.random.default_rng(2)
+    felt, prior = rng.random((5, 7)), rng.random(7) * 0.5
+    miss, searchable = rng.random(7), rng.random(7) < 0.7
+    expected = [
+        sum(
+            felt[o, s] * prior[s] * miss[s] / (prior[s] * miss[s] + 1 - prior[s])
+            for s in range(7)
+            if searchable[s]
+        )
+        for o in range(5)
+    ]
+    np.testing.assert_allclose(search_gain(felt, prior, miss, searchable), expected)
+
+
+def test_a_bead_the_hard_radius_writes_off_is_found_with_the_measured_footprint():
+    bead = np.array(hole(1, 2))
+    budget = Budget(4, 20, 0)
+    hard = SearchMapPolicy(map_weight=0.0, confirm=False)
+    _run(NarrowRig([bead]), hard, budget)
+    site = int(np.argmin(np.hypot(*(hard.coverage.sites - bead).T)))
+    first_pass = hard._plan.tracker.outcomes[:8]
+    assert not any(o.felt_anything for o in first_pass)
+    assert hard.coverage.cleared[site]  # ruled out by presses that could not feel it
+    soft = FootprintSearchPolicy(footprint=NARROW, map_weight=0.0, confirm=False)
+    result = _run(NarrowRig([bead]), soft, budget)
+    felt = [i for i, s in enumerate(result.steps) if s.observations.felt]
+    assert felt and felt[0] < 24
+    assert soft.coverage.found[site]
+
+
+def test_a_bare_plate_is_searched_until_every_hole_is_down_to_the_residual():
+    policy = FootprintSearchPolicy(residual=0.05)
+    _run(PlateRig([]), policy, Budget(4, 40, 0))
+    coverage = policy.coverage
+    assert isinstance(coverage, SoftCoverage)
+    assert coverage.cleared.all() and coverage.miss.max() <= 0.05
+    presses = np.array([o.xy for o in policy._plan.tracker.outcomes])
+    # the first eight presses each probe four fresh holes: a cover before any second look
+    first = coverage.reach(presses[:8])
+    assert first.sum(axis=1).tolist() == [4] * 8 and first.sum(axis=0).max() == 1
+
+
+def test_mapping_stops_once_the_boundary_is_resolved():
+    group = [hole(1, 2), hole(1, 3), hole(2, 2), hole(2, 3)]
+    policy = FootprintSearchPolicy(map_weight=2.0)
+    _run(PlateRig(group), policy, Budget(4, 30, 0))
+    coverage = policy.coverage
+    boundary = policy.boundary()
+    assert boundary is not None and not boundary.any()
+    around = coverage.near_found() & ~coverage.found
+    assert around.sum() == 8 and np.all(coverage.miss[around] <= policy.boundary_residual)
+    found = {tuple(np.round(coverage.sites[i], 2)) for i in np.flatnonzero(coverage.found)}
+    assert found == {tuple(np.round(g, 2)) for g in group}
+
+
+def test_pressing_across_a_found_block_goes_inside_it_first():
+    block = [hole(r, c) for r in (0, 1, 2, 3) for c in (1, 2, 3, 4, 5)]
+    lo, hi = np.min(block, axis=0), np.max(block, axis=0)
+
+    def inside_after_first_felt(weight):
+        policy = FootprintSearchPolicy(inside_weight=weight, map_weight=0.0, confirm=False)
+        result = _run(PlateRig(block), policy, Budget(4, 12, 0))
+        presses = _presses(result)
+        felt = next(i for i, s in enumerate(result.steps) if s.observations.felt)
+        after = presses[felt + 1 : felt + 5]
+        return int(np.all((after >= lo - 1.0) & (after <= hi + 1.0), axis=1).sum())
+
+    counts = {w: inside_after_first_felt(w) for w in (0.0, 5.0)}
+    assert counts[5.0] >= 3 and counts[5.0] > counts[0.0], counts
+
+
+def test_boundary_gain_matches_its_two_outcomes_written_out():
+    felt = np.array([[0.9, 0.5, 0.0], [0.2, 0.0, 0.95]])
+    frontier = np.array([True, True, True])
+    p, miss = np.array([0.3, 0.6, 0.1]), np.array([1.0, 0.4, 1.0])
+    residual = 0.25
+    expected = []
+    for o in range(2):
+        nothing = np.prod([1 - p[s] * felt[o, s] for s in range(3)])
+        resolved = sum(felt[o, s] > 0 and miss[s] * (1 - felt[o, s]) <= residual for s in range(3))
+        expected.append(nothing * resolved + sum(p[s] * felt[o, s] for s in range(3)))
+    np.testing.assert_allclose(boundary_gain(felt, frontier, p, miss, residual), expected)
+    # option 0 resolves site 0 (0.1) and site 1 (0.4 * 0.5 = 0.2); option 1 only site 2
+    assert boundary_gain(felt, ~frontier, p, miss, residual).tolist() == [0.0, 0.0]
+
+
+def test_named_methods_carry_their_settings():
+    plain = PolicySpec("search-footprint").build()
+    inside = PolicySpec("search-footprint-inside").build()
+    assert METHODS["search-footprint"].fixed and METHODS["search-footprint-inside"].fixed
+    assert plain.describe()["inside_weight"] == 0.0
+    assert inside.describe()["inside_weight"] > 0.0
+    assert plain.describe()["method"] == "search-footprint"
+    assert PolicySpec("search-map").build().describe()["class"] == "SearchMapPolicy"
+
+
+def test_bad_parameters_are_refused():
+    with pytest.raises(ConfigurationError, match="residual"):
+        FootprintSearchPolicy(residual=0.0)
+    with pytest.raises(ConfigurationError, match="boundary residual"):
+        FootprintSearchPolicy(boundary_residual=1.0)
+    with pytest.raises(ConfigurationError, match="inside"):
+        FootprintSearchPolicy(inside_weight=-1.0)
