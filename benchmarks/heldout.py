@@ -7,6 +7,11 @@ group is found with IoU >= 0.5 against the raster's, the lone beads against the 
 the empty plate's false groups into BENCHMARKS.md and benchmarks/results/heldout.json.
 
     python benchmarks/heldout.py [--best search-map] [--seeds 3] [--empty-seeds 30] [--workers 2]
+
+``--set third`` runs the third held-out set (`third_heldout_set()`, `THIRD_HELDOUT_SEED`: more
+single and sparse plates) into its own directory, results file and BENCHMARKS.md block; the
+default ``--set new`` is the fresh set's run as it was. A killed run resumes where it stopped;
+``--report-only`` writes the tables from the episodes finished so far without running any.
 """
 
 from __future__ import annotations
@@ -14,7 +19,8 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,10 +36,18 @@ from palpate.explore.sweeps.bounds import (
 )
 from palpate.explore.sweeps.compare import at_mark, compare
 from palpate.explore.sweeps.experiment import SweepPlan, SweepResult, run_sweep
+from palpate.explore.sweeps.reading import load_sweep
 from palpate.sim import sim_rig
-from palpate.sim.families import NEW_HELDOUT_SEED, generate_family, new_heldout_set
+from palpate.sim.families import (
+    NEW_HELDOUT_SEED,
+    THIRD_HELDOUT_SEED,
+    generate_family,
+    lone_heavy_set,
+    new_heldout_set,
+    third_heldout_set,
+)
 from palpate.sim.params import measured_footprint
-from palpate.sim.plate import PlateGeometry
+from palpate.sim.plate import BeadConfiguration, PlateGeometry
 
 MARKS = (8, 16, 32, 64)
 AGAINST = ("raster", "random")
@@ -43,17 +57,86 @@ WON_SHARE, P_LEVEL = 0.7, 0.01
 RESULTS = ROOT / "benchmarks" / "results" / "heldout.json"
 
 
-def plan(methods: Sequence[str], seeds: int, per_family: int, budget: Budget) -> SweepPlan:
-    """Every method on the fresh held-out plates (the empty plate runs on its own)."""
-    drawn = new_heldout_set(per_family).items()
+@dataclass(frozen=True)
+class HeldoutSet:
+    """One held-out set: its seed, its plates, and where its run and results go.
+
+    Attributes:
+        name: ``new`` (the fresh set, run once) or ``third``.
+        seed: The set's seed in `palpate.sim.families`.
+        draw: ``per_family -> plates``.
+        label: How the generated text names it.
+        methods: The methods run beside the best policy.
+        results: The results JSON.
+        out: The default run directory.
+        script: The name of its generated block in BENCHMARKS.md.
+    """
+
+    name: str
+    seed: int
+    draw: Callable[[int], dict[str, BeadConfiguration]]
+    label: str
+    methods: tuple[str, ...]
+    results: Path
+    out: Path
+    script: str
+
+
+SETS = {
+    "new": HeldoutSet(
+        "new",
+        NEW_HELDOUT_SEED,
+        new_heldout_set,
+        "The fresh held-out set (`new_heldout_set()`",
+        METHODS,
+        RESULTS,
+        ROOT / "runs" / "heldout",
+        "benchmarks/heldout.py",
+    ),
+    "third": HeldoutSet(
+        "third",
+        THIRD_HELDOUT_SEED,
+        lambda per_family: third_heldout_set(per_family),
+        "The third held-out set (`third_heldout_set()`, five single and five sparse plates",
+        ("proposed", "random", "raster", "search-map"),
+        ROOT / "benchmarks" / "results" / "heldout-third.json",
+        ROOT / "runs" / "heldout-third",
+        "benchmarks/heldout.py --set third",
+    ),
+    # The third set's make-up drawn from the development seed: a tuning plate set that runs
+    # this script end to end (the held-out seeds' plates stay unseen).
+    "dev": HeldoutSet(
+        "dev",
+        1,
+        lambda per_family: lone_heavy_set(1, per_family),
+        "The development seed in the third set's make-up (`lone_heavy_set(1)`: tuning plates",
+        ("proposed", "random", "raster", "search-map"),
+        ROOT / "benchmarks" / "results" / "heldout-dev.json",
+        ROOT / "runs" / "heldout-dev",
+        "benchmarks/heldout.py --set dev",
+    ),
+}
+
+
+def plan(
+    methods: Sequence[str],
+    seeds: int,
+    per_family: int,
+    budget: Budget,
+    held: HeldoutSet = SETS["new"],
+) -> SweepPlan:
+    """Every method on the held-out set's plates (the empty plate runs on its own)."""
+    drawn = held.draw(per_family).items()
     texts = {n: c.to_text() for n, c in drawn if family_of(n) != "empty"}
     settings = EpisodeSettings(save_images=False)
     return SweepPlan(texts, [PolicySpec(m) for m in methods], range(seeds), budget, settings)
 
 
-def empty_plan(methods: Sequence[str], seeds: int, budget: Budget) -> SweepPlan:
+def empty_plan(
+    methods: Sequence[str], seeds: int, budget: Budget, seed: int = NEW_HELDOUT_SEED
+) -> SweepPlan:
     """Every method on the empty plate over ``seeds`` seeds (false groups)."""
-    empty = generate_family("empty", np.random.default_rng([NEW_HELDOUT_SEED, 0, 0])).to_text()
+    empty = generate_family("empty", np.random.default_rng([seed, 0, 0])).to_text()
     settings = EpisodeSettings(save_images=False)
     specs = [PolicySpec(m) for m in methods]
     return SweepPlan({"empty-0": empty}, specs, range(seeds), budget, settings)
@@ -207,21 +290,33 @@ def empty_plate(result: SweepResult) -> tuple[list[str], dict[str, int]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--best", default="search-map", help="the policy named best beforehand")
+    parser.add_argument("--set", choices=sorted(SETS), default="new", help="which held-out set")
+    parser.add_argument("--methods", default="", help="methods beside the best (default: set's)")
+    parser.add_argument("--empty-methods", default="", help="on the empty plate (default: all)")
+    parser.add_argument("--report-only", action="store_true", help="tables of finished episodes")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--empty-seeds", type=int, default=30)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--per-family", type=int, default=2, help="plates per family")
     parser.add_argument("--budget", default="8,16,112", help="P,E,M (a smoke run: 8,4,4)")
-    parser.add_argument("--out", type=Path, default=ROOT / "runs" / "heldout")
+    parser.add_argument("--out", type=Path, default=None, help="default: the set's")
     parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
     args = parser.parse_args()
-    methods = list(dict.fromkeys([*METHODS, args.best]))
+    held_set = SETS[args.set]
+    out = args.out or held_set.out
+    named = args.methods.split(",") if args.methods else held_set.methods
+    methods = list(dict.fromkeys([*named, args.best]))
+    on_empty = list(dict.fromkeys([*args.empty_methods.split(","), args.best]))
+    on_empty = on_empty if args.empty_methods else methods
     budget = Budget(*(int(v) for v in args.budget.split(",")))
     started = time.perf_counter()
-    held_plan = plan(methods, args.seeds, args.per_family, budget)
-    held = run_sweep(held_plan, args.out / "plates", sim_rig, workers=args.workers)
-    empty_sweep = empty_plan(methods, args.empty_seeds, budget)
-    empty = run_sweep(empty_sweep, args.out / "empty", sim_rig, workers=args.workers)
+    if args.report_only:
+        held, empty = load_sweep(out / "plates"), load_sweep(out / "empty")
+    else:
+        held_plan = plan(methods, args.seeds, args.per_family, budget, held_set)
+        held = run_sweep(held_plan, out / "plates", sim_rig, workers=args.workers)
+        empty_sweep = empty_plan(on_empty, args.empty_seeds, budget, held_set.seed)
+        empty = run_sweep(empty_sweep, out / "empty", sim_rig, workers=args.workers)
     wall = time.perf_counter() - started
     pair_lines, won = paired(held, args.best)
     large, large_ratios = large_objects(held, args.best)
@@ -250,12 +345,13 @@ def main() -> None:
         f"Written by `benchmarks/heldout.py` at commit `{commit()}` on "
         f"{time.strftime('%Y-%m-%d')}; machine: {machine()}.",
         "",
-        f"The fresh held-out set (`new_heldout_set()`, seed {NEW_HELDOUT_SEED}, run once after "
+        f"{held_set.label}, seed {held_set.seed}, run once after "
         f"the methods were fixed): {len(plates)} plates of {len({family_of(p) for p in plates})} "
         f"families x {args.seeds} seeds, budget {budget.prior} + {budget.exploration} + "
         f"{budget.mapping} (+{budget.total - budget.prior} past the prior), and the empty plate "
         f"over {args.empty_seeds} seeds; `{args.best}` was named the best policy before the run. "
-        f"{worker_min:.0f} min of worker time ({args.workers} workers).",
+        f"{worker_min:.0f} min of worker time ({args.workers} workers)"
+        + (", tables of the episodes finished so far." if args.report_only else "."),
         "",
         *checkpoint_rows(held),
         "",
@@ -279,7 +375,8 @@ def main() -> None:
         *targets,
     ]
     report = {"commit": commit(), "wall_s": wall, "best": args.best, "targets": targets}
-    publish(RESULTS, report, args.markdown, lines, "benchmarks/heldout.py")
+    report |= {"set": held_set.name, "seed": held_set.seed, "episodes": len(held.summaries)}
+    publish(held_set.results, report, args.markdown, lines, held_set.script)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ __all__ = [
     "THIRD_HELDOUT_SEED",
     "family_set",
     "generate_family",
+    "lone_heavy_set",
     "new_heldout_set",
     "third_heldout_set",
 ]
@@ -282,15 +283,22 @@ def new_heldout_set(per_family: int = 2) -> dict[str, BeadConfiguration]:
 def third_heldout_set(
     per_family: int = 2, lone_per_family: int = 5
 ) -> dict[str, BeadConfiguration]:
-    """The third held-out set under `THIRD_HELDOUT_SEED`: every family, more lone-bead plates.
+    """The third held-out set: `lone_heavy_set` under `THIRD_HELDOUT_SEED`."""
+    return lone_heavy_set(THIRD_HELDOUT_SEED, per_family, lone_per_family)
+
+
+def lone_heavy_set(
+    seed: int, per_family: int = 2, lone_per_family: int = 5
+) -> dict[str, BeadConfiguration]:
+    """Every family, with more lone-bead plates than the others.
 
     ``per_family`` plates of every family but ``single`` and ``sparse``, which get
     ``lone_per_family`` each (plate i of a family depends on the seed, family and i only).
     """
     lone = ("single", "sparse")
     rest = tuple(f for f in FAMILIES if f not in lone)
-    drawn = family_set(THIRD_HELDOUT_SEED, per_family, rest)
-    drawn |= family_set(THIRD_HELDOUT_SEED, lone_per_family, lone)
+    drawn = family_set(seed, per_family, rest)
+    drawn |= family_set(seed, lone_per_family, lone)
     return {name: drawn[name] for name in sorted(drawn, key=_family_order)}
 
 

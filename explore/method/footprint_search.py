@@ -83,7 +83,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
     """`SearchMapPolicy` with probabilistic clearing and mapping across a found group.
 
     - **search**: any press option not pressed yet, gaining the expected objects of new groups it
-      would feel (`search_gain`): the far-field prior times the chance that no chain of objects
+      would feel (`search_gain`): the classifier's p capped at its far field times the chance that no chain of objects
       joins the site to a found group, updated by every press that felt nothing through the
       measured P(felt | d). A hole 6 mm from such a press keeps a fifth of its chance (the curve
       feels a bead there 78 % of the time), so it is searched again once fresh ground pays less:
@@ -102,12 +102,15 @@ class FootprintSearchPolicy(SearchMapPolicy):
             resolved: the stopping rule (a group is mapped once each boundary site is felt or
             down to it; 0.25: one press 6 mm off, where the curve feels a bead 78 % of the time).
         inside_weight: Worth of feeling one more object of a found group, in new objects found.
+        prior_from_map: A site's chance before the misses is the classifier's p capped at its
+            far-field value (False: the far-field value everywhere, the misses alone lower it).
     """
 
     footprint: Footprint = DEFAULT_FOOTPRINT
     residual: float = 0.05
     boundary_residual: float = 0.25
     inside_weight: float = 0.0
+    prior_from_map: bool = True
     name: str = "search-footprint"
 
     def __post_init__(self) -> None:
@@ -159,7 +162,11 @@ class FootprintSearchPolicy(SearchMapPolicy):
         fresh = _unpressed(plan.options, state.presses)
         joined = coverage.joined(p)
         apart = np.clip(1.0 - np.divide(joined, p, out=np.ones_like(p), where=p > 0), 0.0, 1.0)
-        prior = _far_probability(state) * apart
+        far = _far_probability(state)
+        # The classifier's p, capped at its far field, spreads the search as `SearchMapPolicy`'s
+        # (low near presses that felt nothing, at its length scale); the misses then refine it
+        # at the footprint's scale.
+        prior = (np.minimum(p, far) if self.prior_from_map else far) * apart
         score = search_gain(felt, prior, coverage.miss, ~coverage.found)
         if self.map_weight > 0:
             frontier = self._boundary(coverage)
@@ -182,6 +189,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
             "residual": self.residual,
             "boundary_residual": self.boundary_residual,
             "inside_weight": self.inside_weight,
+            "prior_from_map": self.prior_from_map,
             "footprint_depth_mm": self.footprint.press_depth_mm,
             "footprint_p_felt": list(self.footprint.p_felt),
         }

@@ -67,12 +67,15 @@ def test_a_bead_the_hard_radius_writes_off_is_found_with_the_measured_footprint(
     assert soft.coverage.found[site]
 
 
-def test_a_bare_plate_is_searched_until_every_hole_is_down_to_the_residual():
-    policy = FootprintSearchPolicy(residual=0.05)
+@pytest.mark.parametrize("prior_from_map", [True, False])
+def test_a_bare_plate_is_searched_until_every_hole_is_down_to_the_residual(prior_from_map):
+    policy = FootprintSearchPolicy(residual=0.05, prior_from_map=prior_from_map)
     _run(PlateRig([]), policy, Budget(4, 40, 0))
     coverage = policy.coverage
     assert isinstance(coverage, SoftCoverage)
     assert coverage.cleared.all() and coverage.miss.max() <= 0.05
+    if prior_from_map:
+        return  # the classifier's p orders the presses; the cover's tiles go first on ties only
     presses = np.array([o.xy for o in policy._plan.tracker.outcomes])
     # the first eight presses each probe four fresh holes: a cover before any second look
     first = coverage.reach(presses[:8])
