@@ -82,12 +82,12 @@ def boundary_gain(
 class FootprintSearchPolicy(SearchMapPolicy):
     """`SearchMapPolicy` with probabilistic clearing and mapping across a found group.
 
-    - **search**: any press option not pressed yet, gaining the expected objects of new groups it
-      would feel (`search_gain`): the classifier's p capped at its far field times the chance that no chain of objects
-      joins the site to a found group, updated by every press that felt nothing through the
-      measured P(felt | d). A hole 6 mm from such a press keeps a fifth of its chance (the curve
-      feels a bead there 78 % of the time), so it is searched again once fresh ground pays less:
-      no hole is written off by a hard radius.
+    - **search**: any press option not pressed yet, gaining the expected objects of new groups
+      it would feel (`search_gain`): the classifier's p capped at its far field times the
+      chance that no chain of objects joins the site to a found group, updated by every press
+      that felt nothing through the measured P(felt | d). A hole 6 mm from such a press keeps
+      a fifth of its chance (the curve feels a bead there 78 % of the time), so it is searched
+      again once fresh ground pays less: no hole is written off by a hard radius.
     - **mapping**: ``map_weight`` times the boundary sites a press is expected to resolve
       (`boundary_gain`; a boundary site is open until its miss chance is at most
       ``boundary_residual``), plus
