@@ -8,9 +8,12 @@ from palpate.sim.families import (
     FIRST_FAMILIES,
     HELDOUT_SEED,
     NEW_HELDOUT_SEED,
+    THIRD_HELDOUT_SEED,
     family_set,
     generate_family,
+    lone_heavy_set,
     new_heldout_set,
+    third_heldout_set,
 )
 
 
@@ -99,3 +102,20 @@ def test_the_new_held_out_set_has_every_family_and_its_own_seed():
     assert all(fresh[name] == c for name, c in new_heldout_set(2).items())
     old = family_set(HELDOUT_SEED, 2)
     assert not any(fresh[name] == old[name] for name in old if not name.startswith("empty"))
+
+
+def test_a_lone_heavy_set_has_more_single_and_sparse_plates_drawn_as_family_set_draws_them():
+    drawn = lone_heavy_set(1, per_family=2, lone_per_family=5)
+    families = [name.rsplit("-", 1)[0] for name in drawn]
+    assert families.count("single") == 5 and families.count("sparse") == 5
+    assert families.count("rings") == 2 and families.count("empty") == 1
+    assert set(families) == set(FAMILIES)
+    dev = family_set(1, 5, ("single", "sparse")) | family_set(1, 2, ("rings",))
+    assert all(drawn[name] == c for name, c in dev.items())
+
+
+def test_the_third_held_out_set_is_its_own_seeds():
+    assert THIRD_HELDOUT_SEED not in (HELDOUT_SEED, NEW_HELDOUT_SEED, 1, 2)
+    third = third_heldout_set()
+    assert list(third) == list(lone_heavy_set(THIRD_HELDOUT_SEED))
+    assert all(third[name] == c for name, c in lone_heavy_set(THIRD_HELDOUT_SEED).items())
