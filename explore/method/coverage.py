@@ -125,6 +125,7 @@ class Coverage:
     felt_at: np.ndarray = field(init=False, repr=False)
     pitch_mm: float = field(init=False)
     neighbours: np.ndarray = field(init=False, repr=False)
+    _distances: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         sites = np.array(self.sites, dtype=float).reshape(-1, 2)
@@ -141,6 +142,7 @@ class Coverage:
         self.refuted = np.zeros(k, dtype=bool)
         self.felt_at = np.full((k, 2), np.nan)
         d = np.hypot(*(sites[:, None, :] - sites[None, :, :]).transpose(2, 0, 1))
+        self._distances = d.copy()
         np.fill_diagonal(d, np.inf)
         self.pitch_mm = float(np.median(d.min(axis=1)))
         self.neighbours = d <= self.pitch_mm * _NEIGHBOUR_PITCHES
@@ -236,7 +238,7 @@ class Coverage:
         if support_mm is None:
             near = self.neighbours
         else:
-            d = np.hypot(*(self.sites[:, None, :] - self.sites[None, :, :]).transpose(2, 0, 1))
+            d = self._distances
             near = (d <= support_mm + _SLACK_MM) & (d > 0)
         return (self.felt == 1) & ~near[:, self.found].any(axis=1)
 

@@ -71,10 +71,13 @@ def boundary_gain(
         miss: ``(k,)`` P(every press that felt nothing missed an object at s).
         residual: Miss chance at which a boundary site counts as resolved.
     """
-    f = np.where(frontier[None, :], felt, 0.0)
-    q = np.clip(p, 0.0, 1.0)
+    columns = np.flatnonzero(frontier)
+    if columns.size == 0:
+        return np.zeros(felt.shape[0])
+    f = felt[:, columns]
+    q = np.clip(p[columns], 0.0, 1.0)
     nothing = np.exp(np.log1p(-np.clip(f * q[None, :], 0.0, 1.0 - 1e-12)).sum(axis=1))
-    resolved = (f > 0) & (miss[None, :] * (1.0 - f) <= residual)
+    resolved = (f > 0) & (miss[columns][None, :] * (1.0 - f) <= residual)
     return nothing * resolved.sum(axis=1) + f @ q
 
 
