@@ -64,7 +64,7 @@ class HeldoutSet:
     Attributes:
         name: ``new`` (the fresh set, run once) or ``third``.
         seed: The set's seed in `palpate.sim.families`.
-        draw: ``per_family -> plates``.
+        draw: ``(per_family, lone_per_family) -> plates`` (the fresh set has no lone count).
         label: How the generated text names it.
         methods: The methods run beside the best policy.
         results: The results JSON.
@@ -74,7 +74,7 @@ class HeldoutSet:
 
     name: str
     seed: int
-    draw: Callable[[int], dict[str, BeadConfiguration]]
+    draw: Callable[[int, int], dict[str, BeadConfiguration]]
     label: str
     methods: tuple[str, ...]
     results: Path
@@ -86,7 +86,7 @@ SETS = {
     "new": HeldoutSet(
         "new",
         NEW_HELDOUT_SEED,
-        new_heldout_set,
+        lambda per_family, _lone: new_heldout_set(per_family),
         "The fresh held-out set (`new_heldout_set()`",
         METHODS,
         RESULTS,
@@ -96,8 +96,8 @@ SETS = {
     "third": HeldoutSet(
         "third",
         THIRD_HELDOUT_SEED,
-        lambda per_family: third_heldout_set(per_family),
-        "The third held-out set (`third_heldout_set()`, five single and five sparse plates",
+        third_heldout_set,
+        "The third held-out set (`third_heldout_set()`, more single and sparse plates",
         ("proposed", "random", "raster", "search-map"),
         ROOT / "benchmarks" / "results" / "heldout-third.json",
         ROOT / "runs" / "heldout-third",
@@ -108,7 +108,7 @@ SETS = {
     "dev": HeldoutSet(
         "dev",
         1,
-        lambda per_family: lone_heavy_set(1, per_family),
+        lambda per_family, lone: lone_heavy_set(1, per_family, lone),
         "The development seed in the third set's make-up (`lone_heavy_set(1)`: tuning plates",
         ("proposed", "random", "raster", "search-map"),
         ROOT / "benchmarks" / "results" / "heldout-dev.json",
@@ -124,9 +124,10 @@ def plan(
     per_family: int,
     budget: Budget,
     held: HeldoutSet = SETS["new"],
+    lone: int = 5,
 ) -> SweepPlan:
     """Every method on the held-out set's plates (the empty plate runs on its own)."""
-    drawn = held.draw(per_family).items()
+    drawn = held.draw(per_family, lone).items()
     texts = {n: c.to_text() for n, c in drawn if family_of(n) != "empty"}
     settings = EpisodeSettings(save_images=False)
     return SweepPlan(texts, [PolicySpec(m) for m in methods], range(seeds), budget, settings)
@@ -287,6 +288,30 @@ def empty_plate(result: SweepResult) -> tuple[list[str], dict[str, int]]:
     return lines, false
 
 
+def _stages(
+    args: argparse.Namespace, methods: list[str], on_empty: list[str]
+) -> list[tuple[str, list[str], list[str]]]:
+    """(directory suffix, methods on the plates, methods on the empty plate) per stage.
+
+    One stage by default; with ``--first`` the named methods run first (the plates, then the
+    empty plate with the best policy alone), so that a run cut short still pairs them.
+    """
+    if not args.first:
+        return [("", methods, on_empty)]
+    first = list(dict.fromkeys([args.best, *args.first.split(",")]))
+    rest = [m for m in methods if m not in first]
+    return [
+        ("-1", first, [args.best]),
+        ("-2", rest, [m for m in on_empty if m != args.best]),
+    ]
+
+
+def _merged(directory: Path, parts: Sequence[SweepResult | None]) -> SweepResult:
+    """The stages' finished episodes as one result."""
+    summaries = [s for part in parts if part is not None for s in part.summaries]
+    return SweepResult(directory, summaries)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--best", default="search-map", help="the policy named best beforehand")
@@ -294,6 +319,8 @@ def main() -> None:
     parser.add_argument("--methods", default="", help="methods beside the best (default: set's)")
     parser.add_argument("--empty-methods", default="", help="on the empty plate (default: all)")
     parser.add_argument("--report-only", action="store_true", help="tables of finished episodes")
+    parser.add_argument("--first", default="", help="methods run first, with the best (stages)")
+    parser.add_argument("--lone", type=int, default=5, help="single/sparse plates (third set)")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--empty-seeds", type=int, default=30)
     parser.add_argument("--workers", type=int, default=2)
@@ -310,13 +337,19 @@ def main() -> None:
     on_empty = on_empty if args.empty_methods else methods
     budget = Budget(*(int(v) for v in args.budget.split(",")))
     started = time.perf_counter()
-    if args.report_only:
-        held, empty = load_sweep(out / "plates"), load_sweep(out / "empty")
-    else:
-        held_plan = plan(methods, args.seeds, args.per_family, budget, held_set)
-        held = run_sweep(held_plan, out / "plates", sim_rig, workers=args.workers)
-        empty_sweep = empty_plan(on_empty, args.empty_seeds, budget, held_set.seed)
-        empty = run_sweep(empty_sweep, out / "empty", sim_rig, workers=args.workers)
+    stages = _stages(args, methods, on_empty)
+    held_parts, empty_parts = [], []
+    for suffix, stage_methods, stage_empty in stages:
+        plates_dir, empty_dir = out / f"plates{suffix}", out / f"empty{suffix}"
+        if args.report_only:
+            held_parts.append(load_sweep(plates_dir) if plates_dir.is_dir() else None)
+            empty_parts.append(load_sweep(empty_dir) if empty_dir.is_dir() else None)
+            continue
+        held_plan = plan(stage_methods, args.seeds, args.per_family, budget, held_set, args.lone)
+        held_parts.append(run_sweep(held_plan, plates_dir, sim_rig, workers=args.workers))
+        empty_sweep = empty_plan(stage_empty, args.empty_seeds, budget, held_set.seed)
+        empty_parts.append(run_sweep(empty_sweep, empty_dir, sim_rig, workers=args.workers))
+    held, empty = _merged(out / "plates", held_parts), _merged(out / "empty", empty_parts)
     wall = time.perf_counter() - started
     pair_lines, won = paired(held, args.best)
     large, large_ratios = large_objects(held, args.best)
