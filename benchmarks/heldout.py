@@ -20,8 +20,8 @@ import argparse
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from common import ROOT, commit, machine, publish
@@ -57,8 +57,7 @@ WON_SHARE, P_LEVEL = 0.7, 0.01
 RESULTS = ROOT / "benchmarks" / "results" / "heldout.json"
 
 
-@dataclass(frozen=True)
-class HeldoutSet:
+class HeldoutSet(NamedTuple):
     """One held-out set: its seed, its plates, and where its run and results go.
 
     Attributes:
