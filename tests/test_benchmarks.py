@@ -115,3 +115,20 @@ def test_fidelity_presses_and_their_summary(monkeypatch):
     bump = fidelity.summary(image, 100.0, 40.0, [(101.0, 40.0)], sensor, 12.0)
     assert bump["felt"] and bump["centroid_error_mm"] < 0.1
     assert bump["half_height_width_mm"] == pytest.approx(6.0, abs=0.2)
+
+
+def test_heldout_stages_run_the_first_methods_and_the_best_alone_on_the_empty_plate_first(
+    monkeypatch,
+):
+    heldout = _load("heldout", monkeypatch)
+    args = heldout.argparse.Namespace(best="b", first="raster,random")
+    methods = ["proposed", "random", "raster", "search-map", "b"]
+    stages = heldout._stages(args, methods, methods)
+    assert stages == [
+        ("-1", ["b", "raster", "random"], ["b"]),
+        ("-2", ["proposed", "search-map"], ["proposed", "random", "raster", "search-map"]),
+    ]
+    single = heldout._stages(heldout.argparse.Namespace(best="b", first=""), methods, ["b"])
+    assert single == [("", methods, ["b"])]  # the fresh set's run, as it was
+    assert heldout.SETS["new"].seed != heldout.SETS["third"].seed
+    assert heldout.SETS["new"].script == "benchmarks/heldout.py"  # its block stays where it was
