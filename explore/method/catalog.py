@@ -231,6 +231,12 @@ METHODS: dict[str, Method] = {
         lambda spec: FootprintSearchPolicy(inside_weight=0.35, name=spec.key),
         fixed=True,
     ),
+    "search-footprint-cover": Method(
+        "search-footprint that searches on the cover's tiles until each is pressed, then takes "
+        "the footprint's second looks (measured on tuning plates only, after the third set)",
+        lambda spec: FootprintSearchPolicy(cover_first=True, name=spec.key),
+        fixed=True,
+    ),
     "raster": Method(
         "a lawn-mower raster at two hole pitches (17 mm), as a user would press by hand",
         lambda spec: RasterPolicy(name=spec.key),

@@ -107,6 +107,8 @@ class FootprintSearchPolicy(SearchMapPolicy):
         inside_weight: Worth of feeling one more object of a found group, in new objects found.
         prior_from_map: A site's chance before the misses is the classifier's p capped at its
             far-field value (False: the far-field value everywhere, the misses alone lower it).
+        cover_first: Search only on the cover's tiles until each is pressed (every hole gets
+            its first look, as `SearchMapPolicy` guarantees), the footprint's second looks after.
     """
 
     footprint: Footprint = DEFAULT_FOOTPRINT
@@ -114,6 +116,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
     boundary_residual: float = 0.25
     inside_weight: float = 0.0
     prior_from_map: bool = True
+    cover_first: bool = False
     name: str = "search-footprint"
 
     def __post_init__(self) -> None:
@@ -171,6 +174,8 @@ class FootprintSearchPolicy(SearchMapPolicy):
         # at the footprint's scale.
         prior = (np.minimum(p, far) if self.prior_from_map else far) * apart
         score = search_gain(felt, prior, coverage.miss, ~coverage.found)
+        if self.cover_first and np.any(plan.tiles & fresh):
+            score = np.where(plan.tiles, score, 0.0)  # the cover first: search-map's guarantee
         if self.map_weight > 0:
             frontier = self._boundary(coverage)
             score += self.map_weight * boundary_gain(
@@ -193,6 +198,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
             "boundary_residual": self.boundary_residual,
             "inside_weight": self.inside_weight,
             "prior_from_map": self.prior_from_map,
+            "cover_first": self.cover_first,
             "footprint_depth_mm": self.footprint.press_depth_mm,
             "footprint_p_felt": list(self.footprint.p_felt),
         }

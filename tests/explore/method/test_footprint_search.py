@@ -143,3 +143,16 @@ def test_bad_parameters_are_refused():
         FootprintSearchPolicy(boundary_residual=1.0)
     with pytest.raises(ConfigurationError, match="inside"):
         FootprintSearchPolicy(inside_weight=-1.0)
+
+
+def test_cover_first_presses_every_tile_before_a_second_look():
+    policy = FootprintSearchPolicy(cover_first=True, map_weight=0.0, confirm=False)
+    result = _run(PlateRig([]), policy, Budget(4, 8, 0))
+    plan = policy._plan
+    chosen = _presses(result)[:8]  # the prior presses are the policy's too
+    tiles = plan.options[plan.tiles]
+    assert len(tiles) == 8  # the 4 x 8 plate's cover: eight squares of four
+    nearest = [int(np.argmin(np.hypot(*(tiles - xy).T))) for xy in chosen]
+    assert all(np.min(np.hypot(*(tiles - xy).T)) < 1e-6 for xy in chosen)
+    assert sorted(nearest) == list(range(8))  # each tile once
+    assert PolicySpec("search-footprint-cover").build().describe()["cover_first"] is True
