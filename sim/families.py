@@ -19,9 +19,12 @@ __all__ = [
     "FIRST_FAMILIES",
     "HELDOUT_SEED",
     "NEW_HELDOUT_SEED",
+    "THIRD_HELDOUT_SEED",
     "family_set",
     "generate_family",
+    "lone_heavy_set",
     "new_heldout_set",
+    "third_heldout_set",
 ]
 
 # The seed of the first held-out set of the policy benchmark. Its plates have been seen since
@@ -30,6 +33,11 @@ HELDOUT_SEED = 2026
 # The seed of the fresh held-out set, every family (the three added after the policies were
 # written too). Run the methods on it once, after every method and setting is fixed.
 NEW_HELDOUT_SEED = 61_803
+# The seed of the third held-out set (issue 19's second fresh round), chosen before any plate of
+# it was drawn: run once, after the methods, their settings and the best policy were fixed. It
+# has more single and sparse plates (`third_heldout_set`): two plates each could not rank
+# lone-bead search.
+THIRD_HELDOUT_SEED = 14_142
 
 # 5 x 5 capitals, drawn top row first; "#" is a bead.
 _FONT = {
@@ -270,3 +278,30 @@ def family_set(
 def new_heldout_set(per_family: int = 2) -> dict[str, BeadConfiguration]:
     """The fresh held-out set: ``per_family`` plates of every family under `NEW_HELDOUT_SEED`."""
     return family_set(NEW_HELDOUT_SEED, per_family, tuple(FAMILIES))
+
+
+def third_heldout_set(
+    per_family: int = 2, lone_per_family: int = 5
+) -> dict[str, BeadConfiguration]:
+    """The third held-out set: `lone_heavy_set` under `THIRD_HELDOUT_SEED`."""
+    return lone_heavy_set(THIRD_HELDOUT_SEED, per_family, lone_per_family)
+
+
+def lone_heavy_set(
+    seed: int, per_family: int = 2, lone_per_family: int = 5
+) -> dict[str, BeadConfiguration]:
+    """Every family, with more lone-bead plates than the others.
+
+    ``per_family`` plates of every family but ``single`` and ``sparse``, which get
+    ``lone_per_family`` each (plate i of a family depends on the seed, family and i only).
+    """
+    lone = ("single", "sparse")
+    rest = tuple(f for f in FAMILIES if f not in lone)
+    drawn = family_set(seed, per_family, rest)
+    drawn |= family_set(seed, lone_per_family, lone)
+    return {name: drawn[name] for name in sorted(drawn, key=_family_order)}
+
+
+def _family_order(name: str) -> tuple[int, int]:
+    family, _, index = name.rpartition("-")
+    return list(FAMILIES).index(family), int(index)

@@ -156,3 +156,20 @@ def test_recalibrate_scores_the_reference_against_itself_and_catches_a_lower_mod
     worse = recalibrate.targets(recalibrate.compare(points, lower, images, sensor))
     assert not worse["met"]["peak"] and worse["worst_peak_error"] == pytest.approx(0.2, abs=1e-3)
     assert worse["detection_mm"][0] < 8.0
+
+
+def test_heldout_stages_run_the_first_methods_and_the_best_alone_on_the_empty_plate_first(
+    monkeypatch,
+):
+    heldout = _load("heldout", monkeypatch)
+    args = heldout.argparse.Namespace(best="b", first="raster,random")
+    methods = ["proposed", "random", "raster", "search-map", "b"]
+    stages = heldout._stages(args, methods, methods)
+    assert stages == [
+        ("-1", ["b", "raster", "random"], ["b"]),
+        ("-2", ["proposed", "search-map"], ["proposed", "random", "raster", "search-map"]),
+    ]
+    single = heldout._stages(heldout.argparse.Namespace(best="b", first=""), methods, ["b"])
+    assert single == [("", methods, ["b"])]  # the fresh set's run, as it was
+    assert heldout.SETS["new"].seed != heldout.SETS["third"].seed
+    assert heldout.SETS["new"].script == "benchmarks/heldout.py"  # its block stays where it was

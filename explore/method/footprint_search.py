@@ -1,0 +1,204 @@
+"""Search, then map, with the measured footprint: expected new objects felt per press.
+
+`FootprintSearchPolicy` is `SearchMapPolicy` with probabilistic clearing (`SoftCoverage`): every
+press option's search gain is the expected number of new groups' objects it would feel, and a
+found group is also pressed across its likely inside, as the raster's rows run across a block.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from palpate.explore.errors import ConfigurationError
+from palpate.explore.method.coverage import Coverage
+from palpate.explore.method.footprint import Footprint
+from palpate.explore.method.policies import PlanningState
+from palpate.explore.method.search import (
+    SearchMapPolicy,
+    _far_probability,
+    _Plan,
+    _unpressed,
+)
+from palpate.explore.method.soft_coverage import SoftCoverage, posterior_presence
+
+__all__ = ["DEFAULT_FOOTPRINT", "FootprintSearchPolicy", "boundary_gain", "search_gain"]
+
+# The default sensor's footprint at its 12 mm press (benchmarks/footprint.py, 96 presses an
+# offset, 0-10 mm in 0.5 mm steps). The method may not import the testbed; a test keeps this
+# equal to `palpate.sim.params.measured_footprint(12.0)`.
+DEFAULT_FOOTPRINT = Footprint.from_counts(
+    [0.5 * k for k in range(21)],
+    (96, 96, 96, 95, 96, 96, 96, 96, 95, 94, 92, 86, 75, 58, 41, 19, 12, 0, 0, 0, 0),
+    [96] * 21,
+    12.0,
+)
+
+
+def search_gain(
+    felt: np.ndarray, prior: np.ndarray, miss: np.ndarray, searchable: np.ndarray
+) -> np.ndarray:
+    """``(m,)`` expected objects of new groups each option's press would feel.
+
+    ``sum_s P(felt | d_os) P(object at s | the presses that missed it)`` over the searchable
+    sites s (not found yet).
+
+    Args:
+        felt: ``(m, k)`` P(a press at option o feels an object at site s).
+        prior: ``(k,)`` P(an object of a group not found yet at s) before the misses.
+        miss: ``(k,)`` P(every press that felt nothing missed an object at s).
+        searchable: ``(k,)`` sites that count (not found).
+    """
+    return felt @ np.where(searchable, posterior_presence(prior, miss), 0.0)
+
+
+def boundary_gain(
+    felt: np.ndarray, frontier: np.ndarray, p: np.ndarray, miss: np.ndarray, residual: float
+) -> np.ndarray:
+    """``(m,)`` expected boundary sites each option's press resolves, through the footprint.
+
+    A press that feels nothing (chance ``prod_s (1 - p_s P_os)`` over the boundary sites s)
+    resolves the sites it brings down to ``residual`` (``miss_s (1 - P_os) <= residual``); one
+    that feels an object resolves about one site per object it feels (``sum_s p_s P_os``).
+
+    Args:
+        felt: ``(m, k)`` P(a press at option o feels an object at site s).
+        frontier: ``(k,)`` a found group's open boundary sites.
+        p: ``(k,)`` P(object at s).
+        miss: ``(k,)`` P(every press that felt nothing missed an object at s).
+        residual: Miss chance at which a boundary site counts as resolved.
+    """
+    columns = np.flatnonzero(frontier)
+    if columns.size == 0:
+        return np.zeros(felt.shape[0])
+    f = felt[:, columns]
+    q = np.clip(p[columns], 0.0, 1.0)
+    nothing = np.exp(np.log1p(-np.clip(f * q[None, :], 0.0, 1.0 - 1e-12)).sum(axis=1))
+    resolved = (f > 0) & (miss[columns][None, :] * (1.0 - f) <= residual)
+    return nothing * resolved.sum(axis=1) + f @ q
+
+
+@dataclass
+class FootprintSearchPolicy(SearchMapPolicy):
+    """`SearchMapPolicy` with probabilistic clearing and mapping across a found group.
+
+    - **search**: any press option not pressed yet, gaining the expected objects of new groups
+      it would feel (`search_gain`): the classifier's p capped at its far field times the
+      chance that no chain of objects joins the site to a found group, updated by every press
+      that felt nothing through the measured P(felt | d). A hole 6 mm from such a press keeps
+      a fifth of its chance (the curve feels a bead there 78 % of the time), so it is searched
+      again once fresh ground pays less: no hole is written off by a hard radius.
+    - **mapping**: ``map_weight`` times the boundary sites a press is expected to resolve
+      (`boundary_gain`; a boundary site is open until its miss chance is at most
+      ``boundary_residual``), plus
+      ``inside_weight`` times the objects of found groups it would feel at sites not yet
+      felt (P(felt | d) times the chance a chain of objects joins the site to a found one): a
+      press across a found block's inside, where the boundary terms press its edge hole by hole.
+
+    Attributes:
+        footprint: The sensor's measured footprint at the rig's press depth.
+        residual: Miss chance at which a site counts as ruled out for the search.
+        boundary_residual: Miss chance at which a found group's boundary site counts as
+            resolved: the stopping rule (a group is mapped once each boundary site is felt or
+            down to it; 0.25: one press 6 mm off, where the curve feels a bead 78 % of the time).
+        inside_weight: Worth of feeling one more object of a found group, in new objects found.
+        prior_from_map: A site's chance before the misses is the classifier's p capped at its
+            far-field value (False: the far-field value everywhere, the misses alone lower it).
+        cover_first: Search only on the cover's tiles until each is pressed (every hole gets
+            its first look, as `SearchMapPolicy` guarantees), the footprint's second looks after.
+    """
+
+    footprint: Footprint = DEFAULT_FOOTPRINT
+    residual: float = 0.05
+    boundary_residual: float = 0.25
+    inside_weight: float = 0.0
+    prior_from_map: bool = True
+    cover_first: bool = False
+    name: str = "search-footprint"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (math.isfinite(self.residual) and 0 < self.residual < 1):
+            raise ConfigurationError(f"residual must lie in (0, 1), got {self.residual}")
+        if not (math.isfinite(self.boundary_residual) and 0 < self.boundary_residual < 1):
+            raise ConfigurationError(
+                f"boundary residual must lie in (0, 1), got {self.boundary_residual}"
+            )
+        if not (math.isfinite(self.inside_weight) and self.inside_weight >= 0):
+            raise ConfigurationError(f"inside weight must be >= 0, got {self.inside_weight}")
+
+    def _coverage_of(self, sites: np.ndarray) -> Coverage:
+        return SoftCoverage(sites, self.clear_radius_mm, self.footprint, self.residual)
+
+    def _setup(self, state: PlanningState) -> _Plan:
+        plan = super()._setup(state)
+        if plan.felt is None:  # just laid out
+            coverage = plan.tracker.coverage
+            assert isinstance(coverage, SoftCoverage)
+            plan.felt = coverage.felt_probability(plan.options)
+            # Equal gains go to the greedy cover's tiles first: the first pass is the cover's.
+            plan.tiebreak = np.where(plan.tiles, 0, plan.options.shape[0]) + plan.tiebreak
+        return plan
+
+    def boundary(self) -> np.ndarray | None:
+        """``(k,)`` the found groups' boundary sites not resolved yet (None before a press).
+
+        Mapping stops when this is empty: every site next to a found one is felt or down to
+        ``boundary_residual``.
+        """
+        coverage = self.coverage
+        return None if coverage is None else self._boundary(coverage)
+
+    def _boundary(self, coverage: Coverage) -> np.ndarray:
+        assert isinstance(coverage, SoftCoverage)
+        return coverage.near_found() & ~coverage.found & (coverage.miss > self.boundary_residual)
+
+    def _felt(self, plan: _Plan) -> np.ndarray:
+        assert plan.felt is not None  # set by _setup
+        return plan.felt
+
+    def _scores(self, state: PlanningState, plan: _Plan, p: np.ndarray) -> np.ndarray:
+        """Gain of every press option (0: not eligible)."""
+        coverage = plan.tracker.coverage
+        assert isinstance(coverage, SoftCoverage)
+        felt = self._felt(plan)
+        fresh = _unpressed(plan.options, state.presses)
+        joined = coverage.joined(p)
+        apart = np.clip(1.0 - np.divide(joined, p, out=np.ones_like(p), where=p > 0), 0.0, 1.0)
+        far = _far_probability(state)
+        # The classifier's p, capped at its far field, spreads the search as `SearchMapPolicy`'s
+        # (low near presses that felt nothing, at its length scale); the misses then refine it
+        # at the footprint's scale.
+        prior = (np.minimum(p, far) if self.prior_from_map else far) * apart
+        score = search_gain(felt, prior, coverage.miss, ~coverage.found)
+        if self.cover_first and np.any(plan.tiles & fresh):
+            score = np.where(plan.tiles, score, 0.0)  # the cover first: search-map's guarantee
+        if self.map_weight > 0:
+            frontier = self._boundary(coverage)
+            score += self.map_weight * boundary_gain(
+                felt, frontier, p, coverage.miss, self.boundary_residual
+            )
+        if self.inside_weight > 0 and coverage.found.any():
+            unfelt = ~coverage.found & ~coverage.cleared
+            score += self.inside_weight * (felt @ np.where(unfelt, joined, 0.0))
+        score = score * fresh
+        if self.per_second and state.presses.shape[0]:
+            leg = np.hypot(*(plan.options - state.presses[-1]).T)
+            score = score / self.time_model.press_time_s(leg)
+        return score
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able description of the policy."""
+        return {
+            **super().describe(),
+            "residual": self.residual,
+            "boundary_residual": self.boundary_residual,
+            "inside_weight": self.inside_weight,
+            "prior_from_map": self.prior_from_map,
+            "cover_first": self.cover_first,
+            "footprint_depth_mm": self.footprint.press_depth_mm,
+            "footprint_p_felt": list(self.footprint.p_felt),
+        }
