@@ -11,8 +11,15 @@ import threading
 from collections import deque
 from collections.abc import Callable
 
+from palpate.explore.errors import RigError
 from palpate.hardware.codes import RESETTING_ALARMS, critical_alarms
-from palpate.hardware.errors import BoardReset, GrblAlarm, GrblError, GrblProtocolError, LinkLost
+from palpate.hardware.errors import (
+    BoardReset,
+    GrblAlarm,
+    GrblError,
+    GrblProtocolError,
+    LinkLost,
+)
 from palpate.hardware.grbl.lines import (
     Status,
     answer_code,
@@ -26,6 +33,7 @@ from palpate.hardware.grbl.replies import Pending
 __all__ = ["LineRouter"]
 
 log = logging.getLogger("palpate.hardware.grbl.controller")
+_LOCKED_OUT = 9  # error:9, G-code locked out during an alarm (or a jog)
 
 
 class LineRouter:
@@ -63,6 +71,9 @@ class LineRouter:
         self.critical_alarm: int | None = None
         self.reset_invited = False
         self.last_alarm: int | None = None
+        # An alarm no waiting command received (its line had been answered): the error:9 that
+        # the next line then gets (G-code locked out) is reported as this alarm.
+        self.unheard_alarm: int | None = None
         self.alarm_count = 0
         self.unexpected_resets = 0
         self.ignored_lines = 0
@@ -153,7 +164,16 @@ class LineRouter:
         self.inflight -= pending.size
         if pending.expects_reset and code is None:
             self.awaiting_banner = True
-        pending.resolve(now, None if code is None else GrblError(code, pending.line))
+        if code is None and pending.line.startswith(("$X", "$H")):
+            self.unheard_alarm = None  # unlocked: a later error:9 is a jog's
+        pending.resolve(now, None if code is None else self._refusal(code, pending.line))
+
+    def _refusal(self, code: int, line: str) -> RigError:
+        """The error a command answered ``error:code`` fails with."""
+        if code == _LOCKED_OUT and self.unheard_alarm is not None:
+            alarm, self.unheard_alarm = self.unheard_alarm, None
+            return GrblAlarm(alarm, f"GRBL then refused {line!r}")
+        return GrblError(code, line)
 
     def _on_alarm(self, line: str, now: float) -> None:
         code = answer_code(line)
@@ -167,6 +187,7 @@ class LineRouter:
             self.reset_coming = True  # somebody else reset it: its stray "ok" and banner follow
         level = logging.INFO if self.pending or self.awaiting_banner else logging.WARNING
         log.log(level, "GRBL ALARM:%d", code)
+        self.unheard_alarm = None if self.pending else code
         self.fail_pending(GrblAlarm(code))
 
     def _on_status(self, line: str, now: float) -> None:
@@ -191,7 +212,7 @@ class LineRouter:
             log.log(level, "GRBL reset by itself (banner %r); waiting commands fail", line)
             self.fail_pending(BoardReset("GRBL reset before it answered"))
         self.awaiting_banner = self.reset_coming = False
-        self.critical_alarm = None
+        self.critical_alarm = self.unheard_alarm = None
         self.wco = self.overrides = None
         self.banner = banner_version(line)
         self.firmware = banner_firmware(line)

@@ -70,6 +70,23 @@ def test_alarm_fails_every_waiting_command_at_once():
         controller.close()
 
 
+def test_an_alarm_after_its_line_was_answered_names_the_next_refusal():
+    """ALARM:4 after line 3's ``ok``: the next line's error:9 (locked out) is that alarm."""
+    controller = connect("fake://?speed=0&homed=1&alarm_at=3&alarm_code=4")  # after $I, $$
+    try:
+        controller.command("G21")
+        with pytest.raises(GrblAlarm) as alarm:
+            controller.command("G4 P0.01")
+        assert alarm.value.code == 4 and "then refused 'G4 P0.01'" in str(alarm.value)
+        controller.soft_reset()
+        controller.command("$X")
+        with pytest.raises(GrblError) as error:  # a later error is itself again
+            controller.command("G1 X-5")
+        assert error.value.code == 22
+    finally:
+        controller.close()
+
+
 def test_status_caches_wco_and_computes_wpos(grbl):
     grbl.command("G10 L20 P1 X0 Y0 Z0")
     grbl.move_to(-100, -50, -10, machine=True)
