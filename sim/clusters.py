@@ -111,8 +111,10 @@ def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
     """Chebyshev (square) dilation of a boolean array by ``radius`` cells."""
     out = mask.copy()
     rows, cols = mask.shape
-    for dr in range(-radius, radius + 1):
-        for dc in range(-radius, radius + 1):
+    # A shift past the array's edge reaches no cell (and its slices would wrap around).
+    reach_r, reach_c = min(radius, rows - 1), min(radius, cols - 1)
+    for dr in range(-reach_r, reach_r + 1):
+        for dc in range(-reach_c, reach_c + 1):
             src = mask[max(0, -dr) : rows - max(0, dr), max(0, -dc) : cols - max(0, dc)]
             out[max(0, dr) : rows - max(0, -dr), max(0, dc) : cols - max(0, -dc)] |= src
     return out

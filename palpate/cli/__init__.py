@@ -11,6 +11,7 @@ import logging
 import os
 import sys
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 from palpate import __version__
 from palpate.cli.bench import add_bench, add_report
@@ -29,9 +30,20 @@ Handler = Callable[[argparse.Namespace], int]
 _SUBCOMMANDS = (add_configs, add_run, add_bench, add_report, add_rig, add_view, add_export)
 
 
+class _Parser(argparse.ArgumentParser):
+    """A parser whose errors are one line, as every other palpate error (no usage block).
+
+    Its subcommands' parsers are of this class too (`add_subparsers` makes them so).
+    """
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``PROG: error: MESSAGE (PROG --help)`` on stderr and exit with status 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of `palpate` with every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="palpate",
         description="Tactile exploration and mapping of objects hidden in soft material.",
     )

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from palpate.cli.options import configuration_path
+from palpate.cli.options import configuration_path, writable_directory
 from palpate.explore.errors import ConfigurationError
 
 __all__ = ["add_configs"]
@@ -80,8 +80,9 @@ def _generate(args: argparse.Namespace) -> int:
     if args.count < 1:
         raise ConfigurationError(f"--count must be at least 1, got {args.count}")
     check_seed(args.seed, "--seed")
+    _check_cluster_options(args)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    writable_directory(out)
     stem = "config" if args.family == "clusters" else args.family
     paths = [out / f"{stem}_s{args.seed}_{index:03d}.txt" for index in range(args.count)]
     existing = [str(path) for path in paths if path.exists()]
@@ -101,6 +102,20 @@ def _generate(args: argparse.Namespace) -> int:
         )
         print(path)
     return 0
+
+
+def _check_cluster_options(args: argparse.Namespace) -> None:
+    """Refuse a cluster option under its own name (the generator's names are its arguments')."""
+    import math
+
+    if args.clusters < 1:
+        raise ConfigurationError(f"--clusters must be at least 1, got {args.clusters}")
+    if not (math.isfinite(args.beads) and args.beads >= 1):
+        raise ConfigurationError(f"--beads must be a number of at least 1, got {args.beads:g}")
+    if not (math.isfinite(args.spread) and args.spread >= 0):
+        raise ConfigurationError(f"--spread must be a finite number >= 0, got {args.spread:g}")
+    if args.separation < 0:
+        raise ConfigurationError(f"--separation must be 0 or more, got {args.separation}")
 
 
 def _draw(args: argparse.Namespace, rng: np.random.Generator) -> tuple[Any, str]:
@@ -173,6 +188,10 @@ def _from_photo(args: argparse.Namespace) -> int:
     overlay_path = Path(args.overlay) if args.overlay else out.with_name(out.stem + "-overlay.png")
     if overlay_path.suffix.lower() != ".png":
         raise ConfigurationError(f"--overlay wants a .png file name, got {str(overlay_path)!r}")
+    photo = Path(args.photo)
+    if not photo.is_file():
+        what = "a directory, not a photo" if photo.is_dir() else "no such file"
+        raise ConfigurationError(f"{args.photo}: {what}")
     image = cv2.imread(args.photo, cv2.IMREAD_COLOR)
     if image is None:
         raise ConfigurationError(f"{args.photo}: not an image (PNG, JPEG, ...) that can be read")

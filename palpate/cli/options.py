@@ -401,6 +401,8 @@ def configuration_path(spec: str) -> Path:
     bundled = {p.stem: p for p in bundled_configurations()}
     if spec in bundled:
         return bundled[spec]
+    if path.is_dir():
+        raise ConfigurationError(f"{spec} is a directory, not a plate file")
     raise ConfigurationError(
         f"no plate file {spec!r} and no bundled configuration of that name "
         f"(bundled: {', '.join(sorted(bundled))})"

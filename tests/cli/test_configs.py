@@ -103,3 +103,42 @@ def test_show_takes_a_bundled_name_and_draws_a_legend_and_rulers(tmp_path, capsy
     bead = np.all(image[:plate_top] == (40, 30, 200), axis=-1)
     assert bead.sum() > 50  # the legend's bead
     assert image.shape[0] > 90.4 * 4 + 120  # room for the hole numbers and the mm ruler
+
+
+@pytest.mark.parametrize(
+    "extra, says",
+    [
+        (["--beads", "0"], "--beads must be a number of at least 1, got 0"),
+        (["--spread", "nan"], "--spread must be a finite number >= 0, got nan"),
+        (["--separation", "-1"], "--separation must be 0 or more, got -1"),
+        (["--clusters", "0"], "--clusters must be at least 1, got 0"),
+        (["--separation", "100"], "could not fit 3 clusters"),  # had been a numpy traceback
+    ],
+)
+def test_generate_names_its_own_options(tmp_path, capsys, extra, says):
+    args = ["configs", "generate", "--count", "1", "--out", str(tmp_path / "out"), *extra]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"palpate: error: {says}") and err.count("\n") == 1, err
+    assert "beads_mean" not in err and "min_separation" not in err
+
+
+def test_generate_into_a_file_says_so(tmp_path, capsys):
+    (tmp_path / "FILE").write_text("")
+    assert main(["configs", "generate", "--count", "1", "--out", str(tmp_path / "FILE")]) == 2
+    assert (
+        capsys.readouterr().err
+        == f"palpate: error: --out {tmp_path / 'FILE'} is a file, not a directory\n"
+    )
+
+
+def test_a_missing_photo_and_a_directory_as_a_plate_are_named_as_such(tmp_path, capsys):
+    out = str(tmp_path / "plate.txt")
+    assert main(["configs", "from-photo", str(tmp_path / "none.jpg"), "--out", out]) == 2
+    assert capsys.readouterr().err.endswith("none.jpg: no such file\n")
+    assert main(["configs", "from-photo", str(tmp_path), "--out", out]) == 2
+    assert capsys.readouterr().err.endswith(": a directory, not a photo\n")
+    assert main(["configs", "show", str(tmp_path)]) == 2
+    assert (
+        capsys.readouterr().err == f"palpate: error: {tmp_path} is a directory, not a plate file\n"
+    )

@@ -46,3 +46,22 @@ def test_a_closed_pipe_is_a_normal_end(tmp_path):
         ["bash", "-o", "pipefail", "-c", command], capture_output=True, text=True, timeout=120
     )
     assert done.stderr == "" and done.returncode == 0
+
+
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["bogus"], "palpate: error: argument COMMAND: invalid choice: 'bogus'"),
+        (["run", "--budget"], "palpate run: error: argument --budget: expected one argument"),
+        (
+            ["configs", "generate", "--out", "x"],
+            "palpate configs generate: error: the following arguments are required: --count",
+        ),
+    ],
+)
+def test_a_malformed_command_line_is_one_line_without_the_usage_block(capsys, argv, says):
+    with pytest.raises(SystemExit) as stopped:
+        main(argv)
+    err = capsys.readouterr().err
+    assert stopped.value.code == 2 and err.startswith(says) and err.count("\n") == 1, err
+    assert "usage:" not in err and err.rstrip().endswith("--help)")
