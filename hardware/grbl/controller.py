@@ -6,6 +6,7 @@ Lines are streamed by character counting; a reader thread hands what GRBL prints
 from __future__ import annotations
 
 import logging
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -123,7 +124,7 @@ class GrblController:
                 self.url, baudrate=self.baudrate, timeout=_READ_TIMEOUT_S, write_timeout=2.0
             )
         except (serial.SerialException, OSError, ValueError) as error:
-            raise LinkLost(f"cannot open {self.url}: {error}") from error
+            raise LinkLost(f"cannot open {self.url}: {_why_not_open(self.url, error)}") from error
         self._t0 = self._clock()
         with self._router.lock:
             self._router.awaiting_banner = True
@@ -633,3 +634,15 @@ class GrblController:
         with self._log_lock:
             self._wire_log.write(f"{self._clock() - self._t0:10.4f} {direction} {text}\n")
             self._wire_log.flush()
+
+
+def _why_not_open(url: str, error: BaseException) -> str:
+    """Why ``url`` did not open, without the repetitions of its name in pyserial's text."""
+    number = getattr(error, "errno", None)
+    if isinstance(number, int) and number > 0:
+        return os.strerror(number)
+    text = str(error).replace(f" in {url!r}", "")
+    head, sep, tail = text.partition(f"{url}: ")
+    if sep and head.lower() in ("could not open port ", ""):
+        text = tail
+    return text

@@ -475,7 +475,8 @@ def test_rig_check_names_grblhal_settings_beyond_grbl(capsys):
 @pytest.mark.parametrize(
     "port, camera, message",
     [
-        ("/dev/ttyUSB9-none", "synthetic", "cannot open /dev/ttyUSB9-none"),
+        ("/dev/ttyUSB9-none", "synthetic", "cannot open /dev/ttyUSB9-none: No such file"),
+        ("fake://?speeds=0", "synthetic", "cannot open fake://?speeds=0: bad fake:// option: "),
         ("fake://?speed=0&homed=1", "7", "cannot open camera 7"),
     ],
 )
@@ -485,6 +486,7 @@ def test_a_port_or_camera_that_does_not_open_leaves_no_run(tmp_path, capsys, por
     assert main([*argv, "--budget", "2,0,0", "--out", str(run)]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"palpate: error: {message}") and err.count("\n") == 1
+    assert "camera" in message or err.count(port) == 1  # once, not again in pyserial's text
     assert "continue with" not in err and not (run / "origin.json").exists()
 
 
