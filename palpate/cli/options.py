@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import math
 import os
 import sys
@@ -314,9 +315,26 @@ def plural(count: int, noun: str, many: str | None = None) -> str:
 def storage_message(error: OSError) -> str:
     """An I/O error's text with the file it concerns (the system leaves it out of a full disk)."""
     text = str(error)
+    if error.filename and error.strerror:
+        if isinstance(error, FileExistsError) and not Path(error.filename).is_dir():
+            return f"{error.filename}: a file stands where a directory must be"
+        return f"{error.filename}: {error.strerror}"
     if error.filename and str(error.filename) not in text:
         return f"{error.filename}: {error.strerror or text}"
     return text
+
+
+def _storage_advice(error: OSError) -> str:
+    """What to do about a failed write before continuing (room only when room is the cause)."""
+    cause = error.__cause__
+    number = error.errno or (cause.errno if isinstance(cause, OSError) else None)
+    if number in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+        return "make room"
+    if number in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return "make it writable"
+    if number in (errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
+        return "move what is in the way"
+    return "fix that"
 
 
 def writable_directory(path: Path, option: str = "--out") -> None:
@@ -357,7 +375,7 @@ def stopped_by_storage(error: OSError, out: Path, command: str) -> StorageError:
     """The one line after a write failed: what failed, what is kept, how to go on."""
     return StorageError(
         f"{storage_message(error)}; {plural(recorded_presses(out), 'press')} recorded in {out}; "
-        f"make room and continue with: {command}"
+        f"{_storage_advice(error)} and continue with: {command}"
     )
 
 

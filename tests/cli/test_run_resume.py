@@ -111,6 +111,7 @@ def test_a_full_disk_stops_with_the_file_what_is_kept_and_the_command(
     assert status == 2 and err.count("\n") == 1, err
     assert f"{out_dir / 'proposed'}" in err and "No space left on device" in err
     assert "presses recorded in" in err and not list(out_dir.rglob("*.tmp"))
+    assert "; make room and continue with: " in err
     command = err.split("continue with: ", 1)[1].strip()
     assert command == f"palpate run --out {out_dir} --resume"
     status, _, err = _run(capsys, *shlex.split(command)[1:])
@@ -281,3 +282,21 @@ def test_a_finished_run_whose_records_are_not_its_own_is_refused(tmp_path, capsy
     status, _, err = _run(capsys, "report", str(tmp_path / "0"), "--no-figures")
     assert status == 2 and err.count("\n") == 1
     assert "do not belong to this run's presses" in err
+
+
+def test_a_directory_or_file_in_the_way_is_not_a_full_disk(tmp_path, capsys):
+    """Is a directory / Not a directory / File exists: move it, not 'make room'."""
+    blocked = tmp_path / "blocked"
+    (blocked / "proposed" / "touches" / "00001.npz").mkdir(parents=True)
+    status, _, err = _run(capsys, "run", "--budget", "3,0,0", "--out", str(blocked))
+    assert status == 2 and err.count("\n") == 1, err
+    assert "00001.npz: cannot write (Is a directory); 1 press recorded in" in err
+    assert "; move what is in the way and continue with: palpate run" in err
+    assert "make room" not in err
+    watched = tmp_path / "watched"
+    (watched / "proposed").mkdir(parents=True)
+    (watched / "proposed" / "watch").write_text("")
+    status, _, err = _run(capsys, "run", "--budget", "3,0,0", "--out", str(watched))
+    assert status == 2 and "[Errno" not in err
+    where = watched / "proposed" / "watch"
+    assert err == f"palpate: error: {where}: a file stands where a directory must be\n"
