@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from palpate.cli.options import writable_directory
+from palpate.explore.errors import ConfigurationError
 from palpate.explore.runs.export import FORMATS, export_run
 
 __all__ = ["add_export"]
@@ -33,6 +35,22 @@ def _export(args: argparse.Namespace) -> int:
     run_dir = Path(args.directory)
     default = f"{run_dir.name}.h5" if args.format == "hdf5" else f"{run_dir.name}-dataset"
     out = Path(args.out) if args.out else run_dir.with_name(default)
+    _writable(out)
     export_run(run_dir, out, args.format)
     print(f"export: {run_dir} -> {out} ({args.format})")
     return 0
+
+
+def _writable(out: Path) -> None:
+    """Refuse an output that cannot be written in one line, before the library's own text.
+
+    Raises:
+        ConfigurationError: The folder it goes in cannot be created or written.
+    """
+    if out.parent.exists() and not out.parent.is_dir():
+        raise ConfigurationError(f"--out {out}: {out.parent} is a file, not a directory")
+    try:
+        writable_directory(out.parent)
+    except ConfigurationError as error:
+        reason = str(error).rpartition("cannot write there ")[2]
+        raise ConfigurationError(f"--out {out}: cannot write there {reason}") from None

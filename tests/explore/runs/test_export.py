@@ -112,3 +112,16 @@ def test_a_gap_in_the_presses_is_refused_not_exported_in_part(run_dir, tmp_path)
     with pytest.raises(DataError, match=r"00003\.npz is missing or damaged, and \d+ presses"):
         export_run(copy, tmp_path / "gap.h5", "hdf5")
     assert not (tmp_path / "gap.h5").exists()
+
+
+def test_an_output_that_cannot_be_written_is_one_line_of_palpates(run_dir, tmp_path, capsys):
+    """Not h5py's 'Unable to synchronously create file (... flags = 13, o_flags = 242)'."""
+    (tmp_path / "a-file").write_text("")
+    for out, says in [
+        ("/proc/x.h5", "--out /proc/x.h5: cannot write there ("),
+        (str(tmp_path / "a-file" / "x.h5"), f"{tmp_path / 'a-file'} is a file, not a directory"),
+    ]:
+        assert main(["export", str(run_dir), "--out", out]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("palpate: error: ") and says in err and err.count("\n") == 1, err
+        assert "Errno" not in err and "o_flags" not in err
