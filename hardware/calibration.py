@@ -253,6 +253,18 @@ def _number(*, minimum: float | None = None, positive: bool = False) -> _Check:
     return check
 
 
+# No desktop CNC moves faster (60 m/min; GRBL caps every feed at its $110-$112 anyway): a feed
+# above it is a typo, and one near the float limit turns infinite once in mm/min.
+_MAX_FEED_MM_S = 1000.0
+
+
+def _feed(value: Any) -> float:
+    value = _number(positive=True)(value)
+    if value > _MAX_FEED_MM_S:
+        raise ValueError(f"must be at most {_MAX_FEED_MM_S:g} mm/s, got {value:g}")
+    return value
+
+
 def _integer(*, minimum: int) -> _Check:
     def check(value: Any) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -332,9 +344,9 @@ _SCHEMA: dict[str, dict[str, tuple[_Check, bool]]] = {
         "dwell_s": (_number(minimum=0.0), True),
     },
     "feeds": {
-        "travel_mm_s": (_number(positive=True), True),
-        "press_mm_s": (_number(positive=True), True),
-        "retract_mm_s": (_number(positive=True), True),
+        "travel_mm_s": (_feed, True),
+        "press_mm_s": (_feed, True),
+        "retract_mm_s": (_feed, True),
     },
     "workspace": {"x_mm": (_range, True), "y_mm": (_range, True)},
     "envelope": {"x_mm": (_range, True), "y_mm": (_range, True), "z_floor_mm": (_number(), True)},

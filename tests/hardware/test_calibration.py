@@ -66,6 +66,8 @@ def test_unknown_and_missing_tables():
             "(0, 1]",
         ),
         ("command_s = 5.0", "command_s = true", "timeouts.command_s", "number"),
+        # Finite, but infinite once in mm/min: had been "travel_feed_mm_min must be positive".
+        ("travel_mm_s = 40.0", "travel_mm_s = 1e308", "feeds.travel_mm_s", "at most 1000 mm/s"),
         (
             "origin_mm = [-350.0, -200.0, -75.0]",
             "origin_mm = [1, 2]",
