@@ -21,7 +21,7 @@ from palpate.cli.options import storage_message
 from palpate.cli.rig import add_rig
 from palpate.cli.run import add_run
 from palpate.cli.view import add_view
-from palpate.explore.errors import PalpateError
+from palpate.explore.errors import ConfigurationError, PalpateError
 
 __all__ = ["build_parser", "main"]
 
@@ -100,6 +100,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _subparser(parser, args).print_help(sys.stderr)
         return 2
     try:
+        _refuse_empty(_subparsers(parser, args), args)
         return handler(args)
     except BrokenPipeError:
         # The reader went away (`palpate configs show c01 | head -1`): a normal end for a
@@ -119,9 +120,32 @@ def _subparser(
     parser: argparse.ArgumentParser, args: argparse.Namespace
 ) -> argparse.ArgumentParser:
     """The parser of the subcommand ``args`` stopped at (``palpate rig`` -> rig's)."""
+    return _subparsers(parser, args)[-1]
+
+
+def _subparsers(
+    parser: argparse.ArgumentParser, args: argparse.Namespace
+) -> list[argparse.ArgumentParser]:
+    """The parsers ``args`` went through, the top one first (``palpate rig check``: three)."""
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
             chosen = getattr(args, action.dest, None)
             if chosen in action.choices:
-                return _subparser(action.choices[chosen], args)
-    return parser
+                return [parser, *_subparsers(action.choices[chosen], args)]
+    return [parser]
+
+
+def _refuse_empty(parsers: list[argparse.ArgumentParser], args: argparse.Namespace) -> None:
+    """Refuse an option given as an empty text (``--policy ''`` had silently meant the default).
+
+    Raises:
+        ConfigurationError: Naming the option.
+    """
+    for parser in parsers:
+        for action in parser._actions:
+            value = getattr(args, action.dest, None)
+            if isinstance(value, str) and not value.strip():
+                name = "/".join(action.option_strings) or action.metavar or action.dest
+                raise ConfigurationError(
+                    f"{name} is empty: give it a value, or leave it out for its default"
+                )

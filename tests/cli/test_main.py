@@ -65,3 +65,25 @@ def test_a_malformed_command_line_is_one_line_without_the_usage_block(capsys, ar
     err = capsys.readouterr().err
     assert stopped.value.code == 2 and err.startswith(says) and err.count("\n") == 1, err
     assert "usage:" not in err and err.rstrip().endswith("--help)")
+
+
+@pytest.mark.parametrize(
+    "argv, option",
+    [
+        (["run", "--policy", ""], "--policy"),
+        (["run", "--out", ""], "--out"),
+        (["bench", "--configs", " "], "--configs"),
+        (["rig", "--port", "", "--camera", "synthetic"], "--port"),
+    ],
+)
+def test_an_empty_option_is_refused_not_taken_for_its_default(
+    tmp_path, capsys, monkeypatch, argv, option
+):
+    monkeypatch.chdir(tmp_path)  # where the defaults would have put runs/
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert (
+        err
+        == f"palpate: error: {option} is empty: give it a value, or leave it out for its default\n"
+    )
+    assert not (tmp_path / "runs").exists()
