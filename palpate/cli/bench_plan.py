@@ -44,7 +44,8 @@ def sweep_plan(args: argparse.Namespace) -> tuple[SweepPlan, dict[str, Any]]:
     if args.replay and args.configs:
         raise ConfigurationError("--replay brings its own plate: leave --configs out")
     recorded, origin = recorded_plan(args.out)
-    replay = args.replay or origin.get("replay")
+    # Absolute: a worker, or a rerun from another directory, finds the recording all the same.
+    replay = str(Path(args.replay).absolute()) if args.replay else origin.get("replay")
     if recorded is not None:
         _agree(args, recorded, origin)
     plan = SweepPlan(
@@ -61,7 +62,8 @@ def _agree(args: argparse.Namespace, recorded: SweepPlan, origin: dict[str, Any]
     extra = []
     if args.quick and recorded.budget != Budget.parse(QUICK, recorded.budget.variance_stop):
         extra.append(f"--budget {_budget_text(recorded.budget)} (not --quick)")
-    if args.replay and origin.get("replay") not in (None, str(args.replay)):
+    given = (str(args.replay), str(Path(args.replay).absolute())) if args.replay else ()
+    if args.replay and origin.get("replay") not in (None, *given):
         extra.append(f"--replay {origin['replay']}")
     refuse_disagreements(args, _request(recorded), f"the sweep in {args.out}", "rerun", extra)
 

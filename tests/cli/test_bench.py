@@ -107,3 +107,20 @@ def test_a_first_look_and_the_full_comparison_keep_apart(tmp_path, capsys, monke
     status, out, err = _bench(capsys, *argv)
     assert status == 0, err
     assert "sweep in runs/bench-quick" in out and not (tmp_path / "runs" / "bench").exists()
+
+
+def test_a_replay_given_relative_is_recorded_absolute(tmp_path, monkeypatch):
+    """A worker, or a rerun from another directory, finds the recording the sweep replays."""
+    import shutil
+    from pathlib import Path
+
+    from palpate.cli import build_parser
+    from palpate.cli.bench_plan import replay_source, sweep_plan
+
+    shutil.copytree(Path(__file__).parents[1] / "data" / "run-format-1", tmp_path / "raster")
+    monkeypatch.chdir(tmp_path)
+    args = build_parser().parse_args(["bench", "--replay", "raster", "--out", "sweep"])
+    _, origin = sweep_plan(args)
+    assert origin["replay"] == str(tmp_path / "raster")
+    monkeypatch.chdir(tmp_path.parent)  # elsewhere, the recorded origin still finds it
+    assert replay_source(origin) is not None and replay_source(origin).is_dir()
