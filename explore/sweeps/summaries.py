@@ -90,6 +90,38 @@ class EpisodeSpec:
         """``configuration/policy/sSEED``, also the episode's path inside the sweep."""
         return f"{self.configuration}/{self.policy.key}/s{self.seed}"
 
+    def to_json(self) -> dict[str, Any]:
+        """A JSON form: a run directory's ``origin.json`` keeps one (`run` and `rig` both)."""
+        return {
+            "configuration": self.configuration,
+            "plate": self.plate,
+            "policy": asdict(self.policy),
+            "seed": self.seed,
+            "budget": self.budget.to_json(),
+            "settings": self.settings.to_json(),
+        }
+
+    @classmethod
+    def from_json(
+        cls, value: Mapping[str, Any], save_images: bool = True, where: str = "an episode spec"
+    ) -> EpisodeSpec:
+        """Read a spec written by `to_json` (``save_images`` is not part of it).
+
+        Raises:
+            DataError: A part is missing or unreadable (``where`` names the record).
+        """
+        try:
+            return cls(
+                str(value["configuration"]),
+                str(value["plate"]),
+                PolicySpec(**value["policy"]),
+                int(value["seed"]),
+                Budget.from_json(value["budget"]),
+                EpisodeSettings.from_json(value["settings"], save_images),
+            )
+        except (KeyError, TypeError, ValueError) as error:
+            raise DataError(f"{where}: unreadable episode ({error!r})") from None
+
     def identity(self) -> dict[str, str]:
         """A digest of each part the episode's result depends on (checked when a sweep reruns).
 

@@ -31,6 +31,7 @@ __all__ = [
     "add_repress_option",
     "configuration_path",
     "episode_request",
+    "option_words",
     "plural",
     "policy_spec",
     "recorded_presses",
@@ -284,6 +285,39 @@ def _comparable(request: EpisodeRequest) -> dict[str, Any]:
         "min_area": settings.perception.min_area_mm2,
         "theta": settings.gp.theta,
         "fixed_theta": not settings.gp.optimize,
+    }
+
+
+def option_words(request: EpisodeRequest) -> list[str]:
+    """The episode options of ``request`` that are not their defaults, as command-line words.
+
+    Given again to a resume they agree with the record (``--policy`` is the method's name;
+    its prior and rule follow as options).
+    """
+    recorded = _comparable(request)
+    words = [] if request.policy.name == "proposed" else ["--policy", request.policy.name]
+    for name, default in _comparable_defaults().items():
+        value = recorded[name]
+        if value == default or value is None:
+            continue
+        flag = "--" + name.replace("_", "-")
+        words += [flag] if value is True else [flag, _show(value)]
+    return words
+
+
+def _comparable_defaults() -> dict[str, Any]:
+    """Each episode option's default, in the form `_comparable` gives it."""
+    budget = Budget.parse(DEFAULTS["budget"])
+    return {
+        "seed": DEFAULTS["seed"],
+        "budget": (budget.prior, budget.exploration, budget.mapping),
+        "variance_stop": DEFAULTS["variance_stop"],
+        "prior": DEFAULTS["prior"],
+        "rule": str(PolicySpec("proposed", rule=DEFAULTS["rule"]).rule),
+        "eps": DEFAULTS["eps"],
+        "min_area": DEFAULTS["min_area"],
+        "theta": _theta(DEFAULTS["theta"]),
+        "fixed_theta": DEFAULTS["fixed_theta"],
     }
 
 

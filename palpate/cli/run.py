@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
+import shlex
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +27,7 @@ from palpate.cli.options import (
     stopped_by_storage,
     writable_directory,
 )
+from palpate.cli.origin import RUN_OPTIONS, RunOrigin, given_options, settle_options
 from palpate.cli.watching import Watch, add_ask_option, add_view_options
 from palpate.explore.episode import run_episode
 from palpate.explore.errors import ConfigurationError, StorageError
@@ -107,17 +110,16 @@ def _fresh(args: argparse.Namespace, out: Path) -> _Plan:
     return _Plan(path.stem, plate, runs)
 
 
-def _begin(plan: _Plan) -> None:
-    """Note every planned run before the first starts, so that a resume knows all of them."""
+def _begin(args: argparse.Namespace, plan: _Plan) -> None:
+    """Note every planned run before the first starts, so that a resume knows all of them.
+
+    Each run's origin is written once, with every option, before its first press.
+    """
+    options = given_options(args, RUN_OPTIONS)
     for order, (run_dir, request) in enumerate(plan.runs.values()):
-        if not RunDirectory.holds_run(run_dir):
-            origin = {
-                "configuration": plan.name,
-                "plate": plan.plate,
-                "request": request.to_json(),
-                "order": order,  # the tables list the policies in the order asked
-            }
-            RunDirectory(run_dir).write_origin(origin)
+        if not RunDirectory.holds_run(run_dir) and RunOrigin.read(run_dir) is None:
+            # ``order``: the tables list the policies in the order asked.
+            RunOrigin(plan.name, plan.plate, request, options, order).write(run_dir)
 
 
 def _recorded(args: argparse.Namespace, out: Path) -> _Plan:
@@ -129,6 +131,9 @@ def _recorded(args: argparse.Namespace, out: Path) -> _Plan:
         dirs = [p for p in children if RunDirectory.holds_run(p) or _origin(p)]
     if not dirs:
         raise ConfigurationError(f"{out} holds no run to resume")
+    origins = [o for o in (_origin(d) for d in dirs) if o is not None and o.options]
+    # The options the runs were started with, taken for those left out (one start: all alike).
+    extra = settle_options(args, origins[0] if origins else None, RUN_OPTIONS)
     runs = {}
     for run_dir in dirs:
         if RunDirectory.holds_run(run_dir):
@@ -136,12 +141,9 @@ def _recorded(args: argparse.Namespace, out: Path) -> _Plan:
                 args, "proposed", run_dir, True, not args.no_images, check=False
             )
         else:  # planned, never started: what was asked for then
-            where = f"{run_dir}/origin"
-            recorded = _origin(run_dir)["request"]
-            request = EpisodeRequest.from_json(recorded, not args.no_images, where)
+            request = _planned(args, run_dir)
         runs[request.policy.key] = (run_dir, request)
     name, plate = _recorded_plate(dirs)
-    extra = []
     if args.policy is not None and sorted(_names(args.policy)) != sorted(runs):
         extra.append(f"--policy {','.join(runs)}")
     if args.config is not None and _plate_of(args.config) != plate:
@@ -153,10 +155,23 @@ def _recorded(args: argparse.Namespace, out: Path) -> _Plan:
     return _Plan(name, plate, runs)
 
 
-def _origin(run_dir: Path) -> dict:
-    """What ``run`` noted in a run directory before it started (empty if nothing)."""
-    origin = RunDirectory(run_dir).read_origin()
-    return origin if "request" in origin and "plate" in origin else {}
+def _planned(args: argparse.Namespace, run_dir: Path) -> EpisodeRequest:
+    """The episode a run noted and never started (``--no-images`` as given, if not noted)."""
+    origin = _origin(run_dir)
+    assert origin is not None and origin.request is not None  # what `_origin` lets through
+    request = origin.request
+    if not origin.options:  # noted before origins kept the options
+        settings = dataclasses.replace(request.settings, save_images=not args.no_images)
+        request = dataclasses.replace(request, settings=settings)
+    return request
+
+
+def _origin(run_dir: Path) -> RunOrigin | None:
+    """What ``run`` noted in a run directory before it started (None if nothing)."""
+    origin = RunOrigin.read(run_dir)
+    if origin is None or origin.request is None or origin.plate is None:
+        return None
+    return origin
 
 
 def _plate_of(spec: str) -> str:
@@ -170,8 +185,8 @@ def _recorded_plate(dirs: list[Path]) -> tuple[str, str]:
     from palpate.sim.plate import BeadConfiguration, bundled_configurations
 
     for run_dir in dirs:
-        if origin := _origin(run_dir):
-            return str(origin["configuration"]), str(origin["plate"])
+        if (origin := _origin(run_dir)) is not None and origin.plate is not None:
+            return str(origin.configuration), origin.plate
     config = RunDirectory.open(dirs[0]).config  # recorded before runs noted their origin
     text = config.get("rig", {}).get("identity", {}).get("configuration")
     if not isinstance(text, str):
@@ -202,7 +217,7 @@ def _run_plan(args: argparse.Namespace, out: Path, plan: _Plan) -> int:
     # refusal must leave nothing that blocks the corrected command.
     watch = Watch(args, f"palpate run {plan.name}")
     try:
-        _begin(plan)
+        _begin(args, plan)
     except BaseException:
         watch.close()
         raise
@@ -223,11 +238,11 @@ def _run_plan(args: argparse.Namespace, out: Path, plan: _Plan) -> int:
     except OperatorStop as stop:
         print(
             f"{stop}; every press before it is "
-            f"recorded in {out}; continue with: palpate run --out {out} --resume --ask"
+            f"recorded in {out}; continue with: {_continue_command(out, plan)} --ask"
         )
         return 0
     except StorageError as error:
-        raise stopped_by_storage(error, out, f"palpate run --out {out} --resume") from None
+        raise stopped_by_storage(error, out, _continue_command(out, plan)) from None
     finally:
         watch.close()
     table = SweepResult(out, summaries)
@@ -235,6 +250,18 @@ def _run_plan(args: argparse.Namespace, out: Path, plan: _Plan) -> int:
     print()
     print(checkpoint_table(table))
     return 0
+
+
+def _continue_command(out: Path, plan: _Plan) -> str:
+    """The command that continues the runs: ``--resume`` and the options their origin recorded.
+
+    The resume takes every option from the record anyway; given again, they agree with it.
+    """
+    words = ["palpate", "run", "--out", str(out), "--resume"]
+    for run_dir, _ in plan.runs.values():
+        if (origin := _origin(run_dir)) is not None:
+            return shlex.join([*words, *origin.command_words(RUN_OPTIONS)])
+    return shlex.join(words)
 
 
 def _episode(

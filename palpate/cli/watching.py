@@ -37,8 +37,7 @@ def add_view_options(parser: argparse.ArgumentParser, snapshots: bool = True) ->
     if snapshots:
         parser.add_argument(
             "--snapshot-every",
-            type=int,
-            default=DEFAULT_SNAPSHOT_EVERY,
+            type=int,  # None until given: a resume tells it from the run's recorded value
             metavar="N",
             help="write the maps as PNG into RUN_DIR/watch/ every N presses (default "
             f"{DEFAULT_SNAPSHOT_EVERY}; 0: never)",
@@ -65,6 +64,8 @@ class Watch:
 
     def __init__(self, args: argparse.Namespace, name: str) -> None:
         every = getattr(args, "snapshot_every", 0)
+        if every is None:
+            every = DEFAULT_SNAPSHOT_EVERY
         if every < 0:
             raise ConfigurationError(f"--snapshot-every must be 0 or more, got {every}")
         self.snapshot_every = every

@@ -11,6 +11,7 @@ import pytest
 
 import palpate.cli.options
 from palpate.cli import main
+from palpate.explore.runs.journal import RunDirectory
 
 BUDGET = ["--budget", "3,2,1"]
 
@@ -113,7 +114,7 @@ def test_a_full_disk_stops_with_the_file_what_is_kept_and_the_command(
     assert "presses recorded in" in err and not list(out_dir.rglob("*.tmp"))
     assert "; make room and continue with: " in err
     command = err.split("continue with: ", 1)[1].strip()
-    assert command == f"palpate run --out {out_dir} --resume"
+    assert command == f"palpate run --out {out_dir} --resume --budget 3,2,1"  # its record's
     status, _, err = _run(capsys, *shlex.split(command)[1:])
     assert status == 0, err
     assert _presses(out_dir / "proposed") == _presses(whole / "proposed")
@@ -300,3 +301,81 @@ def test_a_directory_or_file_in_the_way_is_not_a_full_disk(tmp_path, capsys):
     assert status == 2 and "[Errno" not in err
     where = watched / "proposed" / "watch"
     assert err == f"palpate: error: {where}: a file stands where a directory must be\n"
+
+
+def _interrupt_at(monkeypatch, presses):
+    """Make the next episode stop with a full disk when its ``presses``-th touch is written."""
+    real_fsync, calls = os.fsync, {"n": 0}
+
+    def fsync(fd):
+        name = os.readlink(f"/proc/self/fd/{fd}")
+        if "/touches/" in name and name.endswith(".tmp"):
+            calls["n"] += 1
+            if calls["n"] == presses:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    return lambda: monkeypatch.setattr(os, "fsync", real_fsync)
+
+
+def test_the_origin_carries_every_option_and_the_printed_command_runs_the_same(
+    tmp_path, capsys, monkeypatch
+):
+    """Written once before the first press; a bare resume and the printed command both
+    continue the same experiment, and an option given again that differs is named."""
+    typed = ["--budget", "3,2,1", "--seed", "2", "--theta", "25,10", "--no-images"]
+    typed += ["--snapshot-every", "2"]
+    whole = tmp_path / "whole"
+    assert _run(capsys, "run", "--config", "c02", *typed, "--out", str(whole))[0] == 0
+    cut = tmp_path / "cut"
+    restore = _interrupt_at(monkeypatch, 4)
+    status, _, err = _run(capsys, "run", "--config", "c02", *typed, "--out", str(cut))
+    restore()
+    assert status == 2 and "3 presses recorded in" in err, err
+    recorded = (cut / "proposed" / "origin.json").read_text()
+    origin = json.loads(recorded)
+    assert {"configuration", "plate", "policy", "seed", "budget", "settings"} <= set(origin)
+    assert origin["seed"] == 2 and origin["settings"]["gp"]["theta"] == [25.0, 10.0]
+    assert origin["options"] == {"no_images": True, "snapshot_every": 2}
+    command = shlex.split(err.split("continue with: ", 1)[1])
+    for option in ("--budget", "--seed", "--theta"):
+        assert command[command.index(option) + 1] == typed[typed.index(option) + 1], option
+    assert "--no-images" in command and command[command.index("--snapshot-every") + 1] == "2"
+    status, _, err = _run(capsys, "run", "--out", str(cut), "--resume", "--snapshot-every", "5")
+    assert status == 2 and "was recorded with --snapshot-every 2" in err
+    assert (cut / "proposed" / "origin.json").read_text() == recorded  # written once
+    status, _, err = _run(capsys, *command[1:])
+    assert status == 0, err
+    assert _presses(cut / "proposed") == _presses(whole / "proposed")
+    assert RunDirectory.open(cut / "proposed").stores_images() is False
+    snapshots = sorted(p.name for p in (cut / "proposed" / "watch").glob("*.png"))
+    assert snapshots == sorted(p.name for p in (whole / "proposed" / "watch").glob("*.png"))
+
+
+OLD_RUN_ORIGIN = {  # as `palpate run` noted a planned run before origins were EpisodeSpecs
+    "configuration": "c02",
+    "request": {
+        "seed": 1,
+        "budget": {"prior": 2, "exploration": 1, "mapping": 1, "variance_stop": None},
+        "settings": {},
+        "policy": {"name": "random", "prior": "sobol", "rule": "pareto", "label": None},
+    },
+    "order": 0,
+}
+
+
+def test_origins_recorded_before_are_read_as_they_are(tmp_path, capsys):
+    from palpate.cli.origin import RunOrigin
+    from palpate.sim.plate import BeadConfiguration, bundled_configurations
+
+    plate = BeadConfiguration.read(bundled_configurations()[1]).to_text()
+    old_rig = RunOrigin.from_json({"configuration": "c02", "plate": plate}, "rig origin")
+    assert old_rig.plate == plate and old_rig.request is None and old_rig.options == {}
+    planned = tmp_path / "out" / "random"
+    planned.mkdir(parents=True)
+    (planned / "origin.json").write_text(json.dumps({**OLD_RUN_ORIGIN, "plate": plate}))
+    status, out, err = _run(capsys, "run", "--out", str(tmp_path / "out"), "--resume")
+    assert status == 0, err
+    assert "seed 1; budget 2+1+1" in out and "random: 4 presses" in out
+    assert json.loads((planned / "origin.json").read_text())["request"]["seed"] == 1  # as it was
