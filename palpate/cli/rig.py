@@ -28,6 +28,7 @@ from palpate.cli.options import (
     stopped_by_storage,
     writable_directory,
 )
+from palpate.cli.origin import RIG_OPTIONS, RunOrigin, given_options, settle_options
 from palpate.cli.rig_tools import add_connection_options, add_rig_tools, note_session
 from palpate.cli.watching import Watch, add_ask_option, add_view_options
 from palpate.explore.episode import run_episode
@@ -95,35 +96,47 @@ def add_rig(sub: argparse._SubParsersAction) -> None:
 def _continue_command(args: argparse.Namespace, run_dir: Path) -> str:
     """The command that continues this run (or starts it again if it never began).
 
-    On a live rig it homes first: a new process has no reason of its own to trust the position
-    (`CncRig` refuses to move without ``--home`` or ``--trust-position``).
+    A begun run's command is built from its record (``origin.json``): the resume takes every
+    option from it anyway, and given again they agree. On a live rig it homes first: a new
+    process has no reason of its own to trust the position (`CncRig` refuses to move without
+    ``--home`` or ``--trust-position``).
     """
-    begun = RunDirectory.holds_run(run_dir)
-    words = ["palpate rig", f"--{'resume' if begun else 'out'} {run_dir}"]
+    if not RunDirectory.holds_run(run_dir):
+        return _again(args)
+    words = ["palpate", "rig", "--resume", str(run_dir)]
     if args.replay:
-        words.append(f"--replay {args.replay}")
+        words += ["--replay", str(args.replay)]
     else:
         from palpate.hardware.emulator.protocol_fake import without_faults
 
-        words += [f"--port '{without_faults(args.port)}'", f"--camera {args.camera}"]
-    for option in ("config", "plate"):
-        if getattr(args, option):
-            words.append(f"--{option} {getattr(args, option)}")
-    if getattr(args, "beyond_travel", False):
-        words.append("--beyond-travel")
+        words += ["--port", without_faults(args.port), "--camera", str(args.camera)]
+    origin = RunOrigin.read(run_dir)
+    if origin is not None and origin.options:
+        shown = {k: v for k, v in RIG_OPTIONS.items() if k != "replay"}
+        words += origin.command_words(shown)
+    else:  # recorded before origins kept the options: those of this command
+        for option in ("config", "plate"):
+            if getattr(args, option):
+                words += [f"--{option}", str(getattr(args, option))]
+        if getattr(args, "beyond_travel", False):
+            words.append("--beyond-travel")
     if not args.replay:
         words.append("--home")
-    return " ".join(words)
+    return shlex.join(words)
 
 
 def _rig(args: argparse.Namespace) -> int:
-    if not args.replay and (not args.port or not args.camera):
-        raise ConfigurationError("palpate rig needs --port URL and --camera SOURCE (or --replay)")
     seed = 0 if args.seed is None else args.seed
     default_dir = f"runs/rig-{time.strftime('%Y%m%d-%H%M%S')}-s{seed}"
     run_dir = Path(args.resume or args.out or default_dir)
     if args.resume and not RunDirectory.holds_run(run_dir):
         raise ConfigurationError(f"{run_dir} holds no run to resume")
+    # A resume takes the options left out from the run's record (the port and camera too).
+    args.recorded_differ = (
+        settle_options(args, RunOrigin.read(run_dir), RIG_OPTIONS) if args.resume else []
+    )
+    if not args.replay and (not args.port or not args.camera):
+        raise ConfigurationError("palpate rig needs --port URL and --camera SOURCE (or --replay)")
     writable_directory(run_dir, "--resume" if args.resume else "--out")
     with DirectoryLock(run_dir, "palpate rig"):  # one writer, before the run is read
         refuse_gap(run_dir, args.repress)
@@ -210,7 +223,7 @@ def _again(args: argparse.Namespace) -> str:
             words[i + 1] = without_faults(words[i + 1])
         elif word.startswith("--port="):
             words[i] = "--port=" + without_faults(word.removeprefix("--port="))
-    if "--home" not in words:
+    if "--home" not in words and not args.replay:  # a replay has no machine to home
         words.append("--home")
     return shlex.join(["palpate", *words])
 
@@ -245,9 +258,10 @@ def _rig_episode(
     )
     truth = _truth(args, run_dir if resume else None)
     if resume:
-        differ = (
-            [] if args.policy in (None, request.policy.key) else [f"--policy {request.policy.key}"]
-        )
+        named = (None, request.policy.key, request.policy.name)
+        differ = [*args.recorded_differ]
+        if args.policy not in named:
+            differ.append(f"--policy {request.policy.key}")
         if args.plate and truth is not None and not _same_truth(truth, run_dir):
             differ.append(f"another plate than --plate {args.plate}")
         refuse_disagreements(args, request, str(run_dir), "resume", differ)
@@ -260,7 +274,7 @@ def _rig_episode(
                 f"replaying {replay.presses} presses of {args.replay} (spacing "
                 f"{replay.spacing_mm:.2f} mm, radius {replay.radius_mm:.2f} mm); runs in {run_dir}"
             )
-            _note_plate(args, run_dir, truth)
+            _note_origin(args, run_dir, truth, request)
             result = _episode(replay, request, args, run_dir, steps)
             distances = replay.answers
         if distances:
@@ -275,10 +289,10 @@ def _rig_episode(
     with live_rig(args, truth) as rig:
         build = rig.describe()["firmware"]["build"]
         print(f"GRBL {build} on {args.port}; camera {args.camera}; runs in {run_dir}")
-        _note_plate(args, run_dir, truth)  # the port and camera are open: the run begins
-        note_session(run_dir, rig, resumed=resume)
         if not args.resume:
             request = _timed(request, rig)
+        _note_origin(args, run_dir, truth, request)  # the port and camera are open: it begins
+        note_session(run_dir, rig, resumed=resume)
         return _episode(rig, request, args, run_dir, steps)
 
 
@@ -297,13 +311,23 @@ def _truth(args: argparse.Namespace, resumed: Path | None) -> GroundTruthSource 
     return None if recorded is None else _RecordedTruth(recorded)
 
 
-def _note_plate(args: argparse.Namespace, run_dir: Path, truth: GroundTruthSource | None) -> None:
-    """Note the plate a new run starts with, so that its resume needs no ``--plate``."""
+def _note_origin(
+    args: argparse.Namespace,
+    run_dir: Path,
+    truth: GroundTruthSource | None,
+    request: EpisodeRequest,
+) -> None:
+    """Record how a new run was asked for, once, before its first press (`RunOrigin`).
+
+    Its resume then needs none of the options again (the plate included).
+    """
     from palpate.sim.plate import BeadConfiguration
 
-    if not args.resume and isinstance(truth, BeadConfiguration):
-        name = Path(args.plate).stem
-        RunDirectory(run_dir).write_origin({"configuration": name, "plate": truth.to_text()})
+    if args.resume or RunOrigin.read(run_dir) is not None:
+        return
+    plate = truth.to_text() if isinstance(truth, BeadConfiguration) else None
+    name = Path(args.plate).stem if plate is not None else None
+    RunOrigin(name, plate, request, given_options(args, RIG_OPTIONS)).write(run_dir)
 
 
 def _same_truth(truth: GroundTruthSource, run_dir: Path) -> bool:

@@ -503,3 +503,53 @@ def test_a_start_refused_before_the_first_press_repeats_every_option_typed(
     assert command[:2] == ["palpate", "rig"] and command.count("--home") == 1
     assert command[command.index("--port") + 1] == "fake://?speed=0"  # the fault left out
     assert command[-len(typed) :] == typed  # every option typed, as typed
+
+
+@pytest.mark.parametrize(
+    "fault",
+    [
+        "disconnect_at=22",  # the link drops in the fourth press
+        "alarm_at=30",  # ALARM:1: the position is lost
+        "alarm_at=24&alarm_code=4",  # ALARM:4 after its line's ok: the next line's error:9
+        "alarm_at=30&alarm_code=2",  # a soft-limit stop
+    ],
+)
+def test_the_printed_command_carries_the_record_and_runs_the_same_experiment(
+    tmp_path, capsys, config, fault
+):
+    typed = ["--seed", "2", "--no-images", "--snapshot-every", "2", "--theta", "25,10"]
+    whole = tmp_path / "whole"
+    assert _rig("fake://?speed=0&homed=1", whole, config, *typed) == 0, capsys.readouterr().err
+    run = tmp_path / "run"
+    assert _rig(f"fake://?speed=0&homed=1&{fault}", run, config, *typed) == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "GRBL error:9" not in error  # ALARM:4 is named as itself
+    command = shlex.split(error.split("continue with: ", 1)[1])
+    assert command[:4] == ["palpate", "rig", "--resume", str(run)] and command[-1] == "--home"
+    for option in ("--seed", "--snapshot-every", "--theta", "--budget"):
+        assert option in command, option
+    assert "--no-images" in command and command[command.index("--config") + 1] == str(config)
+    origin = json.loads((run / "origin.json").read_text())
+    assert origin["options"]["snapshot_every"] == 2 and origin["seed"] == 2
+    assert main([*command[1:], "--snapshot-every", "3"]) == 2  # given again, it must agree
+    assert "was recorded with --snapshot-every 2" in capsys.readouterr().err
+    assert main(command[1:]) == 0, capsys.readouterr().err
+    assert f"rig: {TOTAL} presses -> {run}" in capsys.readouterr().out
+    assert _press_points(run) == _press_points(whole)
+    assert RunDirectory.open(run).stores_images() is False
+    assert sorted(p.name for p in (run / "watch").glob("*.png")) == sorted(
+        p.name for p in (whole / "watch").glob("*.png")
+    )
+
+
+def test_a_bare_resume_takes_the_connection_and_options_from_the_record(tmp_path, capsys, config):
+    run = tmp_path / "run"
+    assert _rig("fake://?speed=0&homed=1&disconnect_at=22", run, config, "--seed", "3") == 2
+    capsys.readouterr()
+    assert main(["rig", "--resume", str(run), "--home"]) == 0, capsys.readouterr().err
+    out = capsys.readouterr().out
+    assert f"rig: {TOTAL} presses -> {run}" in out and "on fake://?speed=0&homed=1" in out
+    other = tmp_path / "other.toml"
+    other.write_text(config.read_text())
+    assert main(["rig", "--resume", str(run), "--home", "--config", str(other)]) == 2
+    assert f"was recorded with --config {config}" in capsys.readouterr().err

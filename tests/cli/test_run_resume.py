@@ -303,7 +303,7 @@ def test_a_directory_or_file_in_the_way_is_not_a_full_disk(tmp_path, capsys):
     assert err == f"palpate: error: {where}: a file stands where a directory must be\n"
 
 
-def _interrupt_at(monkeypatch, presses):
+def _disk_full_at(monkeypatch, presses):
     """Make the next episode stop with a full disk when its ``presses``-th touch is written."""
     real_fsync, calls = os.fsync, {"n": 0}
 
@@ -329,7 +329,7 @@ def test_the_origin_carries_every_option_and_the_printed_command_runs_the_same(
     whole = tmp_path / "whole"
     assert _run(capsys, "run", "--config", "c02", *typed, "--out", str(whole))[0] == 0
     cut = tmp_path / "cut"
-    restore = _interrupt_at(monkeypatch, 4)
+    restore = _disk_full_at(monkeypatch, 4)
     status, _, err = _run(capsys, "run", "--config", "c02", *typed, "--out", str(cut))
     restore()
     assert status == 2 and "3 presses recorded in" in err, err
