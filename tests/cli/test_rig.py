@@ -436,6 +436,7 @@ def test_the_rig_tools_that_move_need_a_reason_to_trust_the_position(
     ("port", "extra"),
     [
         ("fake://?speed=0&alarm_at=4", ("--home",)),  # ALARM:1 right after homing
+        ("fake://?speed=0&alarm_at=5", ("--home",)),  # issue 25's: not "no status report"
         ("fake://?speed=0&homed=1&alarm_at=4", ()),  # ALARM:1 as the reference frame is taken
         ("fake://?speed=0&set=20:0&set=130:100", ("--home", "--beyond-travel")),  # ALARM:9
     ],
