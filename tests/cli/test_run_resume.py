@@ -1,5 +1,7 @@
 """``palpate run``: one layout whatever the number of policies, resumes that read every setting,
 and one line (with what is kept and how to go on) when the disk fills up or --out is wrong.
+
+Also tests `cli.origin` (no test file of its own).
 """
 
 import errno
