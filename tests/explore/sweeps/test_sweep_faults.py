@@ -154,6 +154,41 @@ def test_a_killed_pool_worker_costs_only_a_rerun_of_its_episodes(tmp_path):
     assert _series(pool) == _series(inline)
 
 
+class KillMidEpisode:
+    """A rig factory whose first rig of ``a/proposed/s0`` kills its worker at press 7."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __call__(self, spec):
+        rig = disc_rig_factory(spec)
+        if spec.key != "a/proposed/s0" or self.marker.exists():
+            return rig
+        press, marker, count = rig.press, self.marker, [0]
+
+        def dying(*args, **kwargs):
+            count[0] += 1
+            if count[0] == 7:  # six presses recorded: the next worker resumes from them
+                marker.touch()
+                os.kill(os.getpid(), signal.SIGKILL)
+            return press(*args, **kwargs)
+
+        rig.press = dying
+        return rig
+
+
+@pytest.mark.slow
+def test_an_episode_resumed_in_another_worker_ends_bit_identical(tmp_path):
+    """Issue 25 item 8 (a value one float step off after a Dask worker was killed): an episode
+    cut in a killed worker and resumed in a fresh one gives the same floats as one run inline."""
+    plan = _plan({"a": "0"})
+    inline = run_sweep(plan, tmp_path / "inline", disc_rig_factory, engine="inline")
+    factory = KillMidEpisode(tmp_path / "killed")
+    pool = run_sweep(plan, tmp_path / "pool", factory, engine="process", workers=1)
+    assert (tmp_path / "killed").exists()
+    assert _series(pool) == _series(inline)
+
+
 def test_a_worker_that_dies_every_time_stops_the_sweep_naming_the_episode(tmp_path):
     factory = KillOnce(tmp_path / "killed", always=True)
     with pytest.raises(WorkerLost, match=r"died 3 times while running .*a/random/s0") as lost:
