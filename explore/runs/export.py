@@ -42,19 +42,53 @@ def press_rows(run: RunDirectory) -> list[PressRow]:
         DataError: A press in the middle is missing or damaged while later ones are recorded
             (exporting the presses before it would drop the rest without a word).
     """
-    records = [StepRecord.from_json(r) for r in run.read_steps().records]
+    log = run.read_steps()
+    if log.damaged_line is not None:
+        raise DataError(
+            f"{run.steps_path}:{log.damaged_line}: {log.reason}; nothing exported (resume the "
+            "run to measure the presses again)"
+        )
+    raw = log.records
     decisions = {int(d["index"]): str(d.get("by", "operator")) for d in run.read_decisions()}
-    readable = run.readable_touches()
+    readable = run.readable_touches(images=bool(run.stores_images()))
     if after := run.touches_after(readable):
         raise DataError(
             f"{run.touch_path(readable)} is missing or damaged, and {len(after)} presses are "
             f"recorded after it; nothing exported (resume the run with --repress to press them "
             "again, or export a copy without the presses after the gap)"
         )
-    count = min(readable, len(records))
+    _refuse_partial(run, raw, readable)
+    records = [StepRecord.from_json(r) for r in raw]
     return [
-        PressRow(run.read_touch(i), records[i], decisions.get(i, "policy")) for i in range(count)
+        PressRow(run.read_touch(i), records[i], decisions.get(i, "policy")) for i in range(readable)
     ]
+
+
+def _refuse_partial(run: RunDirectory, records: list[dict[str, Any]], readable: int) -> None:
+    """Refuse a run whose records, touches and ground truth do not all agree (none exported).
+
+    Raises:
+        DataError: Naming the file: a record that is not its press's, a press without a record
+            or a damaged last touch, a ground truth run.json records but not on disk.
+    """
+    belong, why = run.consistent_steps(records)
+    if belong < len(records):
+        raise DataError(f"{why}; nothing exported (resume the run to measure it again)")
+    if readable < run.touch_count():
+        raise DataError(
+            f"{run.touch_path(readable)} is damaged; nothing exported (resume the run with "
+            "--repress to press it again)"
+        )
+    if len(records) < readable:
+        raise DataError(
+            f"{run.steps_path}: {readable - len(records)} of {readable} presses have no record; "
+            "nothing exported (resume the run to measure them again)"
+        )
+    if run.config.get("ground_truth") and not (run.path / "truth.npz").is_file():
+        raise DataError(
+            f"{run.path / 'truth.npz'} is missing (run.json records a ground truth); nothing "
+            "exported (resume the run to write it again)"
+        )
 
 
 def export_run(run_dir: str | Path, out: str | Path, fmt: str) -> Path:

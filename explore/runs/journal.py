@@ -427,12 +427,16 @@ class RunDirectory:
         if record.get("index") != i:
             return f"the record of press {record.get('index')!r} stands where press {i}'s belongs"
         if not self.touch_path(i).is_file():
-            return f"press {i} has a record but no touch file"
+            return f"press {i} has a record but no touch file ({self.touch_path(i).name})"
         if "run_id" in record and record["run_id"] != self.config.get("run_id", record["run_id"]):
-            return f"press {i}'s record was written by another run ({record['run_id']})"
+            return (
+                f"press {i}'s record was written by another run ({record['run_id']}) than "
+                "run.json's"
+            )
         if "touch_sha256" in record:
             same = record["touch_sha256"] == self.touch_digest(i)
-            return "" if same else f"press {i}'s record was written for another touch file"
+            name = self.touch_path(i).name
+            return "" if same else f"press {i}'s record was written for another {name}"
         asked = self._asked(i)
         xy = (float(record.get("x", math.nan)), float(record.get("y", math.nan)))
         if asked is not None and math.dist(xy, asked) > 1e-3:

@@ -53,7 +53,7 @@ def load_results(directory: str | Path) -> SweepResult:
     if not runs and path.is_dir():
         runs = sorted((p for p in path.iterdir() if is_run_directory(p)), key=_asked_order)
     if not runs:
-        raise DataError(f"{path} holds no palpate run or sweep")
+        raise DataError(_nothing_there(path))
     summaries = []
     for run in runs:
         result = load_result(run)
@@ -64,6 +64,18 @@ def load_results(directory: str | Path) -> SweepResult:
         plate = str(noted or (path.name if run != path else run.name))
         summaries.append(EpisodeSummary.from_result(result, run.name, plate, name, wall_s))
     return SweepResult(path, summaries)
+
+
+def _nothing_there(path: Path) -> str:
+    """Why ``path`` holds nothing to read: a run without its ``run.json`` is named as such."""
+    candidates = [path, *(sorted(p for p in path.iterdir() if p.is_dir()) if path.is_dir() else [])]
+    for candidate in candidates:
+        if (candidate / "steps.jsonl").is_file() or (candidate / "touches").is_dir():
+            return (
+                f"{candidate / 'run.json'} is missing: the presses recorded there cannot be "
+                "read without it (restore it)"
+            )
+    return f"{path} holds no palpate run or sweep"
 
 
 def _asked_order(run: Path) -> tuple[int, str]:
@@ -88,7 +100,7 @@ def run_directories(directory: str | Path) -> dict[str, Path]:
         return {path.name: path}
     runs = sorted(p for p in path.iterdir() if is_run_directory(p)) if path.is_dir() else []
     if not runs:
-        raise DataError(f"{path} holds no palpate run or sweep")
+        raise DataError(_nothing_there(path))
     return {run.name: run for run in runs}
 
 

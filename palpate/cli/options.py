@@ -432,15 +432,28 @@ def refuse_gap(run_dir: Path, repress: bool) -> None:
     if repress or not RunDirectory.holds_run(run_dir):
         return
     run = RunDirectory.open(run_dir)
-    missing = run.readable_touches(images=bool(run.stores_images()))  # a damaged image too
+    images = bool(run.stores_images())
+    missing = run.readable_touches(images=images)  # a damaged image too
     after = run.touches_after(missing)
     if after:
         raise DataError(
-            f"{run.touch_path(missing)} is missing or damaged, and {plural(len(after), 'press')} "
+            f"{_unreadable(run, missing, images)}, and {plural(len(after), 'press')} "
             f"recorded after it ({after[0]}-{after[-1]}) cannot be replayed without it; "
             "resuming would press them again (minutes on a live rig): restore the file, or "
             "resume with --repress (their files are kept in touches/set-aside-*)"
         )
+
+
+def _unreadable(run: RunDirectory, index: int, images: bool) -> str:
+    """``touches/00003.npz is missing``, or what is damaged (which may be ``reference.npz``)."""
+    path = run.touch_path(index)
+    if not path.is_file():
+        return f"{path} is missing"
+    try:
+        run.read_touch(index, images=images)
+    except DataError as error:
+        return f"{path} cannot be read ({error})"
+    return f"{path} is damaged"
 
 
 def configuration_path(spec: str) -> Path:

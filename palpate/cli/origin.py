@@ -113,6 +113,24 @@ class RunOrigin:
         """Record it in ``run_dir`` (once: before the run's first press)."""
         RunDirectory(run_dir).write_origin(self.to_json())
 
+    def check(self, request: EpisodeRequest, where: str) -> None:
+        """Refuse an origin that does not describe the run ``run.json`` records.
+
+        Raises:
+            DataError: Naming the origin file and the parts that differ.
+        """
+        if self.request is None:
+            return
+        noted, recorded = self.request.to_json(), request.to_json()
+        differ = [part for part in recorded if noted.get(part) != recorded[part]]
+        if differ:
+            parts = ", ".join(differ)
+            raise DataError(
+                f"{where} does not describe the run run.json records (it differs in {parts}): "
+                "it is another run's, or damaged; restore it, or delete it to resume from "
+                "run.json alone"
+            )
+
     def command_words(self, defaults: dict[str, Any]) -> list[str]:
         """The recorded options that are not their defaults, as command-line words."""
         words = [] if self.request is None else option_words(self.request)

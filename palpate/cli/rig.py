@@ -258,6 +258,8 @@ def _rig_episode(
     )
     truth = _truth(args, run_dir if resume else None)
     if resume:
+        if (origin := RunOrigin.read(run_dir)) is not None:
+            origin.check(request, f"{run_dir}/origin.json")
         named = (None, request.policy.key, request.policy.name)
         differ = [*args.recorded_differ]
         if args.policy not in named:

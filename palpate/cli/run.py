@@ -140,6 +140,8 @@ def _recorded(args: argparse.Namespace, out: Path) -> _Plan:
             request = episode_request(
                 args, "proposed", run_dir, True, not args.no_images, check=False
             )
+            if (origin := RunOrigin.read(run_dir)) is not None:
+                origin.check(request, f"{run_dir}/origin.json")
         else:  # planned, never started: what was asked for then
             request = _planned(args, run_dir)
         runs[request.policy.key] = (run_dir, request)

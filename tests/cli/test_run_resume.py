@@ -150,7 +150,7 @@ def test_a_press_missing_in_the_middle_is_named_and_the_later_ones_kept(tmp_path
     (run_dir / "touches" / "00002.npz").unlink()
     status, out, err = _run(capsys, "run", "--out", str(cut), "--resume")
     assert status == 2 and out == "" and err.count("\n") == 1
-    assert "00002.npz is missing or damaged, and 3 presses recorded after it (3-5)" in err
+    assert "00002.npz is missing, and 3 presses recorded after it (3-5)" in err
     assert "--repress" in err and "minutes on a live rig" in err
     assert sorted(p.name for p in (run_dir / "touches").glob("*.npz"))[2:] == [
         "00003.npz",
