@@ -53,7 +53,7 @@ def press_rows(run: RunDirectory) -> list[PressRow]:
     readable = run.readable_touches(images=bool(run.stores_images()))
     if after := run.touches_after(readable):
         raise DataError(
-            f"{run.touch_path(readable)} is missing or damaged, and {len(after)} presses are "
+            f"{_unreadable(run, readable)}, and {len(after)} presses are "
             f"recorded after it; nothing exported (resume the run with --repress to press them "
             "again, or export a copy without the presses after the gap)"
         )
@@ -62,6 +62,17 @@ def press_rows(run: RunDirectory) -> list[PressRow]:
     return [
         PressRow(run.read_touch(i), records[i], decisions.get(i, "policy")) for i in range(readable)
     ]
+
+
+def _unreadable(run: RunDirectory, index: int) -> str:
+    """``touches/00003.npz is missing or damaged``, with why when it is there but unreadable."""
+    path = run.touch_path(index)
+    try:
+        if path.is_file():
+            run.read_touch(index, images=bool(run.stores_images()))
+    except DataError as error:  # its reason may name another file (a missing reference.npz)
+        return f"{path} is missing or damaged ({error})"
+    return f"{path} is missing or damaged"
 
 
 def _refuse_partial(run: RunDirectory, records: list[dict[str, Any]], readable: int) -> None:
@@ -76,8 +87,7 @@ def _refuse_partial(run: RunDirectory, records: list[dict[str, Any]], readable: 
         raise DataError(f"{why}; nothing exported (resume the run to measure it again)")
     if readable < run.touch_count():
         raise DataError(
-            f"{run.touch_path(readable)} is damaged; nothing exported (resume the run with "
-            "--repress to press it again)"
+            f"{_unreadable(run, readable)}; nothing exported (resume the run to press it again)"
         )
     if len(records) < readable:
         raise DataError(

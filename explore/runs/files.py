@@ -9,6 +9,7 @@ import io
 import json
 import os
 import zipfile
+import zlib
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
@@ -135,7 +136,7 @@ def load_npz(path: Path, skip: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as data:
             return {name: data[name] for name in data.files if name not in skip}
-    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError) as error:
+    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, KeyError, OSError) as error:
         if isinstance(error, FileNotFoundError):
             raise
         raise TruncatedRecordError(f"{path}: damaged or truncated .npz file ({error})") from None

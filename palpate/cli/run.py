@@ -30,7 +30,7 @@ from palpate.cli.options import (
 from palpate.cli.origin import RUN_OPTIONS, RunOrigin, given_options, settle_options
 from palpate.cli.watching import Watch, add_ask_option, add_view_options
 from palpate.explore.episode import run_episode
-from palpate.explore.errors import ConfigurationError, StorageError
+from palpate.explore.errors import ConfigurationError, DataError, StorageError
 from palpate.explore.runs.journal import RunDirectory
 from palpate.explore.runs.lock import DirectoryLock
 from palpate.explore.runs.results import EpisodeResult
@@ -143,6 +143,7 @@ def _recorded(args: argparse.Namespace, out: Path) -> _Plan:
             if (origin := RunOrigin.read(run_dir)) is not None:
                 origin.check(request, f"{run_dir}/origin.json")
         else:  # planned, never started: what was asked for then
+            _refuse_lost_config(run_dir)
             request = _planned(args, run_dir)
         runs[request.policy.key] = (run_dir, request)
     name, plate = _recorded_plate(dirs)
@@ -155,6 +156,20 @@ def _recorded(args: argparse.Namespace, out: Path) -> _Plan:
     for run_dir, _ in runs.values():
         refuse_gap(run_dir, args.repress)
     return _Plan(name, plate, runs)
+
+
+def _refuse_lost_config(run_dir: Path) -> None:
+    """Refuse to start afresh a run that has presses but lost its ``run.json``.
+
+    Raises:
+        DataError: Naming the missing file (starting again would press everything again).
+    """
+    run = RunDirectory(run_dir)
+    if run.touch_path(0).is_file() or (run_dir / "steps.jsonl").is_file():
+        raise DataError(
+            f"{run_dir / 'run.json'} is missing, and presses are recorded in {run_dir}: restore "
+            "it (resuming without it would start the run again)"
+        )
 
 
 def _planned(args: argparse.Namespace, run_dir: Path) -> EpisodeRequest:
