@@ -189,3 +189,22 @@ def test_the_table_leaves_out_metrics_no_episode_reached(tmp_path):
     plan = SweepPlan({"a": "0"}, [PolicySpec("random")], (0,), Budget(4, 4, 0), SETTINGS)
     table = checkpoint_table(run_sweep(plan, tmp_path, disc_rig_factory, engine="inline"))
     assert "Cross-entropy" in table and "Height MSE" not in table
+
+
+def test_the_tables_do_not_depend_on_the_order_episodes_finished_in(tmp_path):
+    """Workers finish in any order (a killed one later still): the summaries file lists them
+    as they finished, and every reduction reads them in plan order, to the same floats."""
+    import random
+
+    result = run_sweep(_plan(seeds=(0, 1)), tmp_path, disc_rig_factory, engine="inline")
+    path = tmp_path / "summary.jsonl"
+    lines = path.read_text().splitlines(keepends=True)
+    tables = summary_table(result) + checkpoint_table(result)
+    for seed in range(3):
+        random.Random(seed).shuffle(lines)
+        path.write_text("".join(lines))
+        again = load_sweep(tmp_path)
+        assert [s.key for s in again.summaries] == [s.key for s in result.summaries]
+        assert summary_table(again) + checkpoint_table(again) == tables
+        for policy, curves in result.curves("var_mean").items():
+            assert again.curves("var_mean")[policy].tobytes() == curves.tobytes()
