@@ -41,7 +41,6 @@ DAMAGES = ("truncated", "flipped", "deleted", "swapped")
 QUICK = {
     ("steps.jsonl", "truncated"),
     ("touches/00003.npz", "flipped"),
-    ("run.json", "deleted"),
     ("origin.json", "swapped"),
 }
 # Pictures for a person, read back by nothing: a resume draws them again or leaves them be.
@@ -227,5 +226,6 @@ def test_a_damaged_file_is_repaired_or_refused_never_silent(
         if name.startswith(PICTURES):
             same = same and (tmp_path / "resume" / "proposed" / name).is_file()
     verdicts["resume"] = _verdict(status, err, name, same)
+    print(json.dumps({"case": f"{name} {damage}", **verdicts}))  # the counts: pytest -rP
     faults = {k: v for k, v in verdicts.items() if v not in ("repaired", "refused", "noted")}
     assert not faults, f"{name} {damage}: {verdicts}"
