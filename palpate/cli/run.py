@@ -255,7 +255,7 @@ def _run_plan(args: argparse.Namespace, out: Path, plan: _Plan) -> int:
     except OperatorStop as stop:
         print(
             f"{stop}; every press before it is "
-            f"recorded in {out}; continue with: {_continue_command(out, plan)} --ask"
+            f"recorded in {out}; continue with: {_continue_command(out, plan, '--ask')}"
         )
         return 0
     except StorageError as error:
@@ -269,12 +269,12 @@ def _run_plan(args: argparse.Namespace, out: Path, plan: _Plan) -> int:
     return 0
 
 
-def _continue_command(out: Path, plan: _Plan) -> str:
-    """The command that continues the runs: ``--resume`` and the options their origin recorded.
+def _continue_command(out: Path, plan: _Plan, *extra: str) -> str:
+    """The command that continues the runs: ``--resume``, ``extra`` and the recorded options.
 
     The resume takes every option from the record anyway; given again, they agree with it.
     """
-    words = ["palpate", "run", "--out", str(out), "--resume"]
+    words = ["palpate", "run", "--out", str(out), "--resume", *extra]
     for run_dir, _ in plan.runs.values():
         if (origin := _origin(run_dir)) is not None:
             return shlex.join([*words, *origin.command_words(RUN_OPTIONS)])
