@@ -45,7 +45,8 @@ def sweep_plan(args: argparse.Namespace) -> tuple[SweepPlan, dict[str, Any]]:
     if args.replay and args.configs:
         raise ConfigurationError("--replay brings its own plate: leave --configs out")
     recorded, origin = recorded_plan(args.out)
-    replay = args.replay or origin.get("replay")
+    # Absolute: a worker, or a rerun from another directory, finds the recording all the same.
+    replay = str(Path(args.replay).absolute()) if args.replay else origin.get("replay")
     if replay and getattr(args, "foam", None) is not None:
         raise ConfigurationError(
             "--foam calibrates the simulated testbed; a replay answers from its recording"
@@ -70,7 +71,8 @@ def _agree(args: argparse.Namespace, recorded: SweepPlan, origin: dict[str, Any]
     extra = []
     if args.quick and recorded.budget != Budget.parse(QUICK, recorded.budget.variance_stop):
         extra.append(f"--budget {_budget_text(recorded.budget)} (not --quick)")
-    if args.replay and origin.get("replay") not in (None, str(args.replay)):
+    given = (str(args.replay), str(Path(args.replay).absolute())) if args.replay else ()
+    if args.replay and origin.get("replay") not in (None, *given):
         extra.append(f"--replay {origin['replay']}")
     recorded_foam = foam_calibration(argparse.Namespace(), origin.get("foam"))
     if not origin.get("replay") and foam_calibration(args, recorded_foam) != recorded_foam:

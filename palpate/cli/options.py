@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import math
 import os
 import sys
@@ -32,6 +33,7 @@ __all__ = [
     "configuration_path",
     "episode_request",
     "foam_calibration",
+    "option_words",
     "plural",
     "policy_spec",
     "recorded_presses",
@@ -312,6 +314,39 @@ def _comparable(request: EpisodeRequest) -> dict[str, Any]:
     }
 
 
+def option_words(request: EpisodeRequest) -> list[str]:
+    """The episode options of ``request`` that are not their defaults, as command-line words.
+
+    Given again to a resume they agree with the record (``--policy`` is the method's name;
+    its prior and rule follow as options).
+    """
+    recorded = _comparable(request)
+    words = [] if request.policy.name == "proposed" else ["--policy", request.policy.name]
+    for name, default in _comparable_defaults().items():
+        value = recorded[name]
+        if value == default or value is None:
+            continue
+        flag = "--" + name.replace("_", "-")
+        words += [flag] if value is True else [flag, _show(value)]
+    return words
+
+
+def _comparable_defaults() -> dict[str, Any]:
+    """Each episode option's default, in the form `_comparable` gives it."""
+    budget = Budget.parse(DEFAULTS["budget"])
+    return {
+        "seed": DEFAULTS["seed"],
+        "budget": (budget.prior, budget.exploration, budget.mapping),
+        "variance_stop": DEFAULTS["variance_stop"],
+        "prior": DEFAULTS["prior"],
+        "rule": str(PolicySpec("proposed", rule=DEFAULTS["rule"]).rule),
+        "eps": DEFAULTS["eps"],
+        "min_area": DEFAULTS["min_area"],
+        "theta": _theta(DEFAULTS["theta"]),
+        "fixed_theta": DEFAULTS["fixed_theta"],
+    }
+
+
 def _given(args: argparse.Namespace, name: str) -> Any:
     value = getattr(args, name)
     if name == "budget":
@@ -340,9 +375,26 @@ def plural(count: int, noun: str, many: str | None = None) -> str:
 def storage_message(error: OSError) -> str:
     """An I/O error's text with the file it concerns (the system leaves it out of a full disk)."""
     text = str(error)
+    if error.filename and error.strerror:
+        if isinstance(error, FileExistsError) and not Path(error.filename).is_dir():
+            return f"{error.filename}: a file stands where a directory must be"
+        return f"{error.filename}: {error.strerror}"
     if error.filename and str(error.filename) not in text:
         return f"{error.filename}: {error.strerror or text}"
     return text
+
+
+def _storage_advice(error: OSError) -> str:
+    """What to do about a failed write before continuing (room only when room is the cause)."""
+    cause = error.__cause__
+    number = error.errno or (cause.errno if isinstance(cause, OSError) else None)
+    if number in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+        return "make room"
+    if number in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return "make it writable"
+    if number in (errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
+        return "move what is in the way"
+    return "fix that"
 
 
 def writable_directory(path: Path, option: str = "--out") -> None:
@@ -383,7 +435,7 @@ def stopped_by_storage(error: OSError, out: Path, command: str) -> StorageError:
     """The one line after a write failed: what failed, what is kept, how to go on."""
     return StorageError(
         f"{storage_message(error)}; {plural(recorded_presses(out), 'press')} recorded in {out}; "
-        f"make room and continue with: {command}"
+        f"{_storage_advice(error)} and continue with: {command}"
     )
 
 
@@ -406,15 +458,28 @@ def refuse_gap(run_dir: Path, repress: bool) -> None:
     if repress or not RunDirectory.holds_run(run_dir):
         return
     run = RunDirectory.open(run_dir)
-    missing = run.readable_touches(images=bool(run.stores_images()))  # a damaged image too
+    images = bool(run.stores_images())
+    missing = run.readable_touches(images=images)  # a damaged image too
     after = run.touches_after(missing)
     if after:
         raise DataError(
-            f"{run.touch_path(missing)} is missing or damaged, and {plural(len(after), 'press')} "
+            f"{_unreadable(run, missing, images)}, and {plural(len(after), 'press')} "
             f"recorded after it ({after[0]}-{after[-1]}) cannot be replayed without it; "
             "resuming would press them again (minutes on a live rig): restore the file, or "
             "resume with --repress (their files are kept in touches/set-aside-*)"
         )
+
+
+def _unreadable(run: RunDirectory, index: int, images: bool) -> str:
+    """``touches/00003.npz is missing``, or what is damaged (which may be ``reference.npz``)."""
+    path = run.touch_path(index)
+    if not path.is_file():
+        return f"{path} is missing"
+    try:
+        run.read_touch(index, images=images)
+    except DataError as error:
+        return f"{path} cannot be read ({error})"
+    return f"{path} is damaged"
 
 
 def configuration_path(spec: str) -> Path:
@@ -427,6 +492,8 @@ def configuration_path(spec: str) -> Path:
     bundled = {p.stem: p for p in bundled_configurations()}
     if spec in bundled:
         return bundled[spec]
+    if path.is_dir():
+        raise ConfigurationError(f"{spec} is a directory, not a plate file")
     raise ConfigurationError(
         f"no plate file {spec!r} and no bundled configuration of that name "
         f"(bundled: {', '.join(sorted(bundled))})"

@@ -188,3 +188,20 @@ def test_bench_as_json_prints_the_tables_alone_on_stdout(tmp_path, capsys):
     assert status == 0 and "episode" in err and "wall time" in err  # the header went to stderr
     summary = json.loads(out)["tables"][0]
     assert summary["key"] == "summary" and summary["rows"][0]["row"] == "random"
+
+
+def test_a_replay_given_relative_is_recorded_absolute(tmp_path, monkeypatch):
+    """A worker, or a rerun from another directory, finds the recording the sweep replays."""
+    import shutil
+    from pathlib import Path
+
+    from palpate.cli import build_parser
+    from palpate.cli.bench_plan import replay_source, sweep_plan
+
+    shutil.copytree(Path(__file__).parents[1] / "data" / "run-format-1", tmp_path / "raster")
+    monkeypatch.chdir(tmp_path)
+    args = build_parser().parse_args(["bench", "--replay", "raster", "--out", "sweep"])
+    _, origin = sweep_plan(args)
+    assert origin["replay"] == str(tmp_path / "raster")
+    monkeypatch.chdir(tmp_path.parent)  # elsewhere, the recorded origin still finds it
+    assert replay_source(origin) is not None and replay_source(origin).is_dir()

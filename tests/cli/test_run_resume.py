@@ -1,5 +1,7 @@
 """``palpate run``: one layout whatever the number of policies, resumes that read every setting,
 and one line (with what is kept and how to go on) when the disk fills up or --out is wrong.
+
+Also tests `cli.origin` (no test file of its own).
 """
 
 import errno
@@ -11,6 +13,7 @@ import pytest
 
 import palpate.cli.options
 from palpate.cli import main
+from palpate.explore.runs.journal import RunDirectory
 
 BUDGET = ["--budget", "3,2,1"]
 
@@ -111,8 +114,9 @@ def test_a_full_disk_stops_with_the_file_what_is_kept_and_the_command(
     assert status == 2 and err.count("\n") == 1, err
     assert f"{out_dir / 'proposed'}" in err and "No space left on device" in err
     assert "presses recorded in" in err and not list(out_dir.rglob("*.tmp"))
+    assert "; make room and continue with: " in err
     command = err.split("continue with: ", 1)[1].strip()
-    assert command == f"palpate run --out {out_dir} --resume"
+    assert command == f"palpate run --out {out_dir} --resume --budget 3,2,1"  # its record's
     status, _, err = _run(capsys, *shlex.split(command)[1:])
     assert status == 0, err
     assert _presses(out_dir / "proposed") == _presses(whole / "proposed")
@@ -146,7 +150,7 @@ def test_a_press_missing_in_the_middle_is_named_and_the_later_ones_kept(tmp_path
     (run_dir / "touches" / "00002.npz").unlink()
     status, out, err = _run(capsys, "run", "--out", str(cut), "--resume")
     assert status == 2 and out == "" and err.count("\n") == 1
-    assert "00002.npz is missing or damaged, and 3 presses recorded after it (3-5)" in err
+    assert "00002.npz is missing, and 3 presses recorded after it (3-5)" in err
     assert "--repress" in err and "minutes on a live rig" in err
     assert sorted(p.name for p in (run_dir / "touches").glob("*.npz"))[2:] == [
         "00003.npz",
@@ -281,3 +285,99 @@ def test_a_finished_run_whose_records_are_not_its_own_is_refused(tmp_path, capsy
     status, _, err = _run(capsys, "report", str(tmp_path / "0"), "--no-figures")
     assert status == 2 and err.count("\n") == 1
     assert "do not belong to this run's presses" in err
+
+
+def test_a_directory_or_file_in_the_way_is_not_a_full_disk(tmp_path, capsys):
+    """Is a directory / Not a directory / File exists: move it, not 'make room'."""
+    blocked = tmp_path / "blocked"
+    (blocked / "proposed" / "touches" / "00001.npz").mkdir(parents=True)
+    status, _, err = _run(capsys, "run", "--budget", "3,0,0", "--out", str(blocked))
+    assert status == 2 and err.count("\n") == 1, err
+    assert "00001.npz: cannot write (Is a directory); 1 press recorded in" in err
+    assert "; move what is in the way and continue with: palpate run" in err
+    assert "make room" not in err
+    watched = tmp_path / "watched"
+    (watched / "proposed").mkdir(parents=True)
+    (watched / "proposed" / "watch").write_text("")
+    status, _, err = _run(capsys, "run", "--budget", "3,0,0", "--out", str(watched))
+    assert status == 2 and "[Errno" not in err
+    where = watched / "proposed" / "watch"
+    assert err == f"palpate: error: {where}: a file stands where a directory must be\n"
+
+
+def _disk_full_at(monkeypatch, presses):
+    """Make the next episode stop with a full disk when its ``presses``-th touch is written."""
+    real_fsync, calls = os.fsync, {"n": 0}
+
+    def fsync(fd):
+        name = os.readlink(f"/proc/self/fd/{fd}")
+        if "/touches/" in name and name.endswith(".tmp"):
+            calls["n"] += 1
+            if calls["n"] == presses:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    return lambda: monkeypatch.setattr(os, "fsync", real_fsync)
+
+
+def test_the_origin_carries_every_option_and_the_printed_command_runs_the_same(
+    tmp_path, capsys, monkeypatch
+):
+    """Written once before the first press; a bare resume and the printed command both
+    continue the same experiment, and an option given again that differs is named."""
+    typed = ["--budget", "3,2,1", "--seed", "2", "--theta", "25,10", "--no-images"]
+    typed += ["--snapshot-every", "2"]
+    whole = tmp_path / "whole"
+    assert _run(capsys, "run", "--config", "c02", *typed, "--out", str(whole))[0] == 0
+    cut = tmp_path / "cut"
+    restore = _disk_full_at(monkeypatch, 4)
+    status, _, err = _run(capsys, "run", "--config", "c02", *typed, "--out", str(cut))
+    restore()
+    assert status == 2 and "3 presses recorded in" in err, err
+    recorded = (cut / "proposed" / "origin.json").read_text()
+    origin = json.loads(recorded)
+    assert {"configuration", "plate", "policy", "seed", "budget", "settings"} <= set(origin)
+    assert origin["seed"] == 2 and origin["settings"]["gp"]["theta"] == [25.0, 10.0]
+    assert origin["options"] == {"no_images": True, "snapshot_every": 2}
+    command = shlex.split(err.split("continue with: ", 1)[1])
+    for option in ("--budget", "--seed", "--theta"):
+        assert command[command.index(option) + 1] == typed[typed.index(option) + 1], option
+    assert "--no-images" in command and command[command.index("--snapshot-every") + 1] == "2"
+    status, _, err = _run(capsys, "run", "--out", str(cut), "--resume", "--snapshot-every", "5")
+    assert status == 2 and "was recorded with --snapshot-every 2" in err
+    assert (cut / "proposed" / "origin.json").read_text() == recorded  # written once
+    status, _, err = _run(capsys, *command[1:])
+    assert status == 0, err
+    assert _presses(cut / "proposed") == _presses(whole / "proposed")
+    assert RunDirectory.open(cut / "proposed").stores_images() is False
+    snapshots = sorted(p.name for p in (cut / "proposed" / "watch").glob("*.png"))
+    assert snapshots == sorted(p.name for p in (whole / "proposed" / "watch").glob("*.png"))
+
+
+OLD_RUN_ORIGIN = {  # as `palpate run` noted a planned run before origins were EpisodeSpecs
+    "configuration": "c02",
+    "request": {
+        "seed": 1,
+        "budget": {"prior": 2, "exploration": 1, "mapping": 1, "variance_stop": None},
+        "settings": {},
+        "policy": {"name": "random", "prior": "sobol", "rule": "pareto", "label": None},
+    },
+    "order": 0,
+}
+
+
+def test_origins_recorded_before_are_read_as_they_are(tmp_path, capsys):
+    from palpate.cli.origin import RunOrigin
+    from palpate.sim.plate import BeadConfiguration, bundled_configurations
+
+    plate = BeadConfiguration.read(bundled_configurations()[1]).to_text()
+    old_rig = RunOrigin.from_json({"configuration": "c02", "plate": plate}, "rig origin")
+    assert old_rig.plate == plate and old_rig.request is None and old_rig.options == {}
+    planned = tmp_path / "out" / "random"
+    planned.mkdir(parents=True)
+    (planned / "origin.json").write_text(json.dumps({**OLD_RUN_ORIGIN, "plate": plate}))
+    status, out, err = _run(capsys, "run", "--out", str(tmp_path / "out"), "--resume")
+    assert status == 0, err
+    assert "seed 1; budget 2+1+1" in out and "random: 4 presses" in out
+    assert json.loads((planned / "origin.json").read_text())["request"]["seed"] == 1  # as it was

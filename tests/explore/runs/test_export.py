@@ -225,3 +225,16 @@ def test_a_run_without_images_exports_its_presses_and_no_image_keys(tmp_path):
     features = json.loads((folder / "meta" / "info.json").read_text())["features"]
     assert "observation.depth" not in features and "observation.state" in features
     assert parquet.read_table(folder / "data/chunk-000/file-000.parquet").num_rows == 3
+
+
+def test_an_output_that_cannot_be_written_is_one_line_of_palpates(run_dir, tmp_path, capsys):
+    """Not h5py's 'Unable to synchronously create file (... flags = 13, o_flags = 242)'."""
+    (tmp_path / "a-file").write_text("")
+    for out, says in [
+        ("/proc/x.h5", "--out /proc/x.h5: cannot write there ("),
+        (str(tmp_path / "a-file" / "x.h5"), f"{tmp_path / 'a-file'} is a file, not a directory"),
+    ]:
+        assert main(["export", str(run_dir), "--out", out]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("palpate: error: ") and says in err and err.count("\n") == 1, err
+        assert "Errno" not in err and "o_flags" not in err
