@@ -101,7 +101,9 @@ def _export(run_dir: Path, out: Path) -> dict[str, object] | None:
 
         def visit(name: str, item: object) -> None:
             if isinstance(item, h5py.Dataset):
-                found[name] = np.asarray(item[()]).tobytes()
+                value = np.asarray(item[()])
+                # Texts come back as objects: compare them, not the addresses they sit at.
+                found[name] = value.tolist() if value.dtype.kind == "O" else value.tobytes()
             found[f"{name}@"] = {k: str(v) for k, v in item.attrs.items()}
 
         file.visititems(visit)
