@@ -339,7 +339,7 @@ def test_the_origin_carries_every_option_and_the_printed_command_runs_the_same(
     origin = json.loads(recorded)
     assert {"configuration", "plate", "policy", "seed", "budget", "settings"} <= set(origin)
     assert origin["seed"] == 2 and origin["settings"]["gp"]["theta"] == [25.0, 10.0]
-    assert origin["options"] == {"no_images": True, "snapshot_every": 2}
+    assert origin["options"] == {"no_images": True, "snapshot_every": 2, "foam": "paper"}
     command = shlex.split(err.split("continue with: ", 1)[1])
     for option in ("--budget", "--seed", "--theta"):
         assert command[command.index(option) + 1] == typed[typed.index(option) + 1], option
