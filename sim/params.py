@@ -29,7 +29,7 @@ __all__ = [
 ]
 
 RELIEF_MODES = ("cache", "direct")
-RENDERERS = ("auto", "rangefinder", "opengl")
+RENDERERS = ("auto", "rangefinder", "opengl", "computed")
 _SIGNED = frozenset({"mount_dx_mm", "mount_dy_mm", "mount_rotation_deg"})
 
 
@@ -60,6 +60,10 @@ class SensorParams:
             else the rangefinder. The default is the rangefinder so that a seed gives the same
             images on every machine: the two passes agree to about 0.02 mm, not bit for bit,
             and with the relief cache OpenGL only saves about a second of cache building.
+            ``"computed"`` (`sim.computed_relief`): no ray casting, the relief computed from
+            the round holes and spherical beads; it matches the rangefinder to float32
+            rounding except on the rims of empty holes (the mesh's holes are 32-gons), a
+            bead's silhouette, and the few rays the ray caster loses along the mesh's edges.
         depth_supersample: Depth-pass rays per contact pixel along each axis; above 1 the
             relief is rendered finer and area-averaged onto the contact grid.
         calibration: The named set of contact constants (`sim.calibration.CALIBRATIONS`) the

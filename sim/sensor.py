@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from palpate.explore.rig import Workspace
+from palpate.sim.computed_relief import ComputedDepth
 from palpate.sim.contact import ContactModel
 from palpate.sim.depth import (
     DepthPass,
@@ -81,7 +82,7 @@ class DenseTact:
         params = params.true_sensor()
         self.physical = params
         source = _depth_pass(configuration, plate, params)
-        self.renderer = "opengl" if isinstance(source, OpenGLDepth) else "rangefinder"
+        self.renderer = _renderer_name(source)
         self.depth_pass: DepthPass = source
         if params.relief == "cache":
             self.depth_pass = _relief_cache(
@@ -140,9 +141,18 @@ class DenseTact:
         self.depth_pass.close()
 
 
+def _renderer_name(source: DepthPass) -> str:
+    """What made the relief, as a run records it."""
+    if isinstance(source, OpenGLDepth):
+        return "opengl"
+    return "computed" if isinstance(source, ComputedDepth) else "rangefinder"
+
+
 def _depth_pass(
     configuration: BeadConfiguration, plate: PlateGeometry, physical: SensorParams
 ) -> DepthPass:
+    if physical.renderer == "computed":
+        return ComputedDepth(configuration, plate, physical)  # no scene to compile
     model = load_scene(configuration, plate, physical)
     return open_depth_pass(physical.renderer, model, park_position(plate), plate.tip_z_mm)
 
