@@ -1,4 +1,4 @@
-"""The computed relief against the rangefinder's (the reference), on a bundled and a generated plate."""
+"""The computed relief against the rangefinder (the reference): a bundled and a generated plate."""
 
 import dataclasses
 
