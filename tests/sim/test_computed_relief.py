@@ -7,7 +7,7 @@ import pytest
 
 from palpate.assets import asset_path
 from palpate.sim.computed_relief import ComputedDepth, relief_at
-from palpate.sim.depth import RangefinderDepth
+from palpate.sim.depth import RangefinderDepth, ReliefCache
 from palpate.sim.families import generate_family
 from palpate.sim.geometry import PlateGeometry
 from palpate.sim.params import SensorParams
@@ -105,6 +105,7 @@ def test_the_whole_cache_differs_only_at_rims_and_lost_rays():
         params = dataclasses.replace(SENSOR, renderer=renderer)
         device = DenseTact(configuration, PLATE, params, PLATE.workspace())
         assert device.renderer == renderer
+        assert isinstance(device.depth_pass, ReliefCache)
         device.depth_pass.build_all()
         caches[renderer] = device.depth_pass
     reference, computed = caches["rangefinder"], caches["computed"]
@@ -140,4 +141,5 @@ def test_computed_renderer_is_selectable_and_recorded():
     params = SensorParams(renderer="computed")
     device = DenseTact(PLATES["c01"], PLATE, params, PLATE.workspace())
     assert device.renderer == "computed"
+    assert isinstance(device.depth_pass, ReliefCache)
     assert isinstance(device.depth_pass.source, ComputedDepth)
