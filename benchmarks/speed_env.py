@@ -7,10 +7,12 @@ configuration's first episode (its relief tiles are rendered as it goes), "warm"
 the same plate and seed, "new plates" episodes that each draw a new plate, as learning does. A
 reduced setting (160 px sensor, 1 mm metric grid) is timed for contrast. The vector rows time
 `make_vec` of 1 and 2 (with each copy's own time in its steps) and, as their baseline, the same
-envs run side by side in separate processes, without a vector env. Each row keeps the fastest of
---repeats runs. Writes benchmarks/results/speed_env.json.
+envs run side by side in separate processes, without a vector env. The relief rows time new
+plates with the rangefinder's relief against the computed one (`sim.computed_relief`), same run;
+--relief-only times just those. Each row keeps the fastest of --repeats runs. Writes
+benchmarks/results/speed_env.json (with --relief-only, speed_env_relief.json).
 
-    python benchmarks/speed_env.py [--seed 0] [--repeats 2]
+    python benchmarks/speed_env.py [--seed 0] [--repeats 2] [--relief-only]
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ REDUCED = {
 # The fast path for learning: the reward on the candidate grid, theta refitted every 8 presses.
 FAST = {"reward_grid": "candidates"}
 STAGED = {"reward_grid": "candidates", "settings": EpisodeSettings(gp=GPParams(refit_every=8))}
+RENDERERS = ("rangefinder", "computed")
 C01 = {"configuration": str(asset_path("configurations", "c01.txt"))}
 # Press counts that split an episode into the prior + exploration and two halves of mapping.
 STAGES = ((0, 24), (24, 88), (88, 152))
@@ -152,6 +155,16 @@ def new_plates(kwargs: dict[str, Any], seed: int, episodes: int = 4) -> dict[str
     }
 
 
+def relief_rows(seed: int) -> dict[str, Any]:
+    """New plates at the env's defaults and with the fast path, each relief beside the other."""
+    rows: dict[str, Any] = {}
+    for setting, kwargs in (("defaults", {}), ("fast reward, staged refit", STAGED)):
+        for renderer in RENDERERS:
+            sensor = SensorParams(renderer=renderer)
+            rows[f"{setting}, {renderer}"] = new_plates({**kwargs, "sensor": sensor}, seed)
+    return rows
+
+
 class StepTimer(gymnasium.Wrapper):
     """Puts the wall time of each step inside the sub-environment, s, in ``info["step_s"]``."""
 
@@ -248,7 +261,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     parser.add_argument("--repeats", type=int, default=2, help="runs per row, fastest kept")
+    parser.add_argument(
+        "--relief-only", action="store_true", help="time only the relief rows (new plates)"
+    )
     args = parser.parse_args()
+    if args.relief_only:
+        write({"relief (random, new plates)": relief_rows(args.seed)}, args, "speed_env_relief")
+        return
     rows = {
         "default": rows_of({}, args.seed, args.repeats, full=True),
         "reduced": rows_of(REDUCED, args.seed, args.repeats, full=False),
@@ -267,6 +286,12 @@ def main() -> None:
         "independent_two": pair,
         "independent_two_over_one": pair["steps_per_s"] / alone["steps_per_s"],
     }
+    rows["relief (random, new plates)"] = relief_rows(args.seed)
+    write(rows, args, "speed_env")
+
+
+def write(rows: dict[str, Any], args: argparse.Namespace, name: str) -> None:
+    """Write the report as benchmarks/results/NAME.json and print its steps/s."""
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
         "seed": args.seed,
@@ -277,12 +302,12 @@ def main() -> None:
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
     RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / "speed_env.json"
+    path = RESULTS / f"{name}.json"
     path.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     for setting, group in rows.items():
-        for name, row in group.items():
+        for label, row in group.items():
             if isinstance(row, dict):
-                print(f"{setting:36s} {name:26s} {row['steps_per_s']:6.2f} steps/s")
+                print(f"{setting:36s} {label:26s} {row['steps_per_s']:6.2f} steps/s")
     print(f"wrote {path}")
 
 
