@@ -153,7 +153,7 @@ class SimRig(RigBase):
             "configuration": self.configuration.to_text(),
             "plate": asdict(self.plate),
             "sensor": _sensor_identity(self.sensor),
-            # The two depth passes agree to about 0.02 mm, not bit for bit.
+            # The depth passes (rangefinder, OpenGL, computed) are close, not bit for bit the same.
             "renderer": self.device.renderer,
         }
         return {
