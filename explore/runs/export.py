@@ -9,18 +9,24 @@ from __future__ import annotations
 from pathlib import Path
 
 from palpate.explore.errors import ConfigurationError, DataError
-from palpate.explore.runs.export_hdf5 import COMPRESSIONS, write_hdf5
+from palpate.explore.runs.export_hdf5 import COMPRESSIONS, DEPTHS, write_hdf5
 from palpate.explore.runs.export_lerobot import write_lerobot
 from palpate.explore.runs.export_rows import INSTALL_HINT, press_rows
 from palpate.explore.runs.journal import RunDirectory
 
-__all__ = ["COMPRESSIONS", "FORMATS", "INSTALL_HINT", "export_run"]
+__all__ = ["COMPRESSIONS", "DEPTHS", "FORMATS", "INSTALL_HINT", "export_run"]
 
 # "parquet" was a Parquet dataset of its own layout; it is now the LeRobot dataset's.
 FORMATS = ("hdf5", "lerobot", "parquet")
 
 
-def export_run(run_dir: str | Path, out: str | Path, fmt: str, compression: str = "gzip") -> Path:
+def export_run(
+    run_dir: str | Path,
+    out: str | Path,
+    fmt: str,
+    compression: str = "gzip",
+    depth: str = "residual",
+) -> Path:
     """Export ``run_dir`` to ``out`` as ``hdf5`` (a file) or ``lerobot`` (a dataset folder).
 
     Args:
@@ -28,11 +34,15 @@ def export_run(run_dir: str | Path, out: str | Path, fmt: str, compression: str 
         out: The file or folder to write; must not exist.
         fmt: One of `FORMATS`.
         compression: The HDF5 datasets' filter (`COMPRESSIONS`; gzip is what every reader has).
+        depth: The HDF5 depth images (`DEPTHS`): ``residual``, lossless and about a third of
+            float32's size, or ``mm``, float32 as recorded.
 
     Raises:
         ConfigurationError: An unknown format, the library is missing, or ``out`` exists.
         DataError: ``run_dir`` is not a run directory, or holds no press.
     """
+    if depth not in DEPTHS:
+        raise ConfigurationError(f"unknown depth layout {depth!r}; use {' or '.join(DEPTHS)}")
     if fmt not in FORMATS:
         raise ConfigurationError(f"unknown export format {fmt!r}; use {' or '.join(FORMATS)}")
     out = Path(out)
@@ -43,7 +53,7 @@ def export_run(run_dir: str | Path, out: str | Path, fmt: str, compression: str 
     if not rows:
         raise DataError(f"{run.path} holds no recorded press to export")
     if fmt == "hdf5":
-        write_hdf5(run, rows, out, compression)
+        write_hdf5(run, rows, out, compression, depth)
     else:
         write_lerobot(run, rows, out)
     return out

@@ -2,6 +2,7 @@
 
 Observations under ``obs/``, ``actions`` (T, 2), ``rewards``, ``dones``, the run's options and the
 environment's arguments as JSON attributes, the reference image once; chunked and compressed.
+Depth images as float32 ``obs/depth_mm`` or, smaller, as ``obs/depth_residual`` (`export_depth`).
 """
 
 from __future__ import annotations
@@ -14,14 +15,19 @@ from typing import Any
 import numpy as np
 
 from palpate import __version__
-from palpate.explore.errors import ConfigurationError
+from palpate.explore.errors import ConfigurationError, DataError
+from palpate.explore.runs.export_depth import DECODE, decode_residual, encode_residual
 from palpate.explore.runs.export_rows import PressRow, library, scalar_columns
 from palpate.explore.runs.journal import RunDirectory, to_json
+from palpate.explore.runs.touchcodec import STEP_MM
 
-__all__ = ["COMPRESSIONS", "FORMAT", "NO_DATA_CE", "write_hdf5"]
+__all__ = ["COMPRESSIONS", "DEPTHS", "FORMAT", "NO_DATA_CE", "read_depth_mm", "write_hdf5"]
 
 FORMAT = "palpate-robomimic"
 COMPRESSIONS = ("gzip", "lzf", "blosc2-zstd")
+# residual: the exact integer field's residual, about a third of float32's bytes (BENCHMARKS.md 4);
+# mm: float32 depth a reader takes as it is.
+DEPTHS = ("residual", "mm")
 NO_DATA_CE = math.log(2.0)  # the map before any press (p = 0.5 everywhere): the first reward's base
 GYM_ENV_TYPE = 2  # robomimic's EnvType.GYM_TYPE: the env is built with gymnasium.make
 FRAME = "workspace: origin at the plate's corner, x along the long side, y the short side, mm"
@@ -84,9 +90,26 @@ def env_args(run: RunDirectory) -> dict[str, Any]:
 
 
 def write_hdf5(
-    run: RunDirectory, rows: Sequence[PressRow], path: Path, compression: str = "gzip"
+    run: RunDirectory,
+    rows: Sequence[PressRow],
+    path: Path,
+    compression: str = "gzip",
+    depth: str = "residual",
 ) -> None:
-    """Write ``rows`` of ``run`` to ``path`` (see the module docstring for the layout)."""
+    """Write ``rows`` of ``run`` to ``path`` (see the module docstring for the layout).
+
+    Args:
+        run: The run directory.
+        rows: Its presses (`export_rows.press_rows`).
+        path: The file to write.
+        compression: One of `COMPRESSIONS`.
+        depth: One of `DEPTHS`: how the depth images are stored.
+
+    Raises:
+        ConfigurationError: An unknown compression or depth layout (before anything is written).
+    """
+    if depth not in DEPTHS:
+        raise ConfigurationError(f"unknown depth layout {depth!r}; use {' or '.join(DEPTHS)}")
     h5py = library("h5py")
     packed = _filters(compression)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -100,7 +123,7 @@ def write_hdf5(
         demo = data.create_group("demo_0")
         _episode_attrs(demo, run, len(rows))
         _steps(demo, rows, packed)
-        _observations(demo.create_group("obs"), rows, packed)
+        _observations(demo.create_group("obs"), rows, packed, depth)
         _ragged(demo, rows, packed)
         reference = rows[0].touch.reference
         if reference is not None:
@@ -169,7 +192,7 @@ _UNITS = {
 }
 
 
-def _observations(obs: Any, rows: Sequence[PressRow], packed: dict[str, Any]) -> None:
+def _observations(obs: Any, rows: Sequence[PressRow], packed: dict[str, Any], depth: str) -> None:
     """``obs/<key>``: (T, ...) arrays of what each press sensed."""
     position = np.array([(row.touch.x, row.touch.y) for row in rows], dtype=np.float64)
     _dataset(obs, "position_mm", position, "mm (x, y) of the sensor axis", packed)
@@ -178,20 +201,87 @@ def _observations(obs: Any, rows: Sequence[PressRow], packed: dict[str, Any]) ->
     felt = np.array([row.touch.observations.felt for row in rows], dtype=np.int64)
     _dataset(obs, "clusters", felt, "clusters perception detected", packed)
     if all(row.touch.depth is not None for row in rows):
-        images = [row.touch.depth for row in rows]
-        first = np.asarray(images[0])
-        chunks = (1, *first.shape)  # one press per chunk: a reader of one press reads one
-        stack = obs.create_dataset(
-            "depth_mm", shape=(len(rows), *first.shape), dtype=np.float32, chunks=chunks, **packed
-        )
+        shape = np.asarray(rows[0].touch.depth).shape
+        chunks = (1, *shape)  # one press per chunk: a reader of one press reads one
+        if depth == "mm":
+            _depth_mm(obs, rows, chunks, packed)
+        else:
+            _depth_residual(obs, rows, chunks, packed)
         valid = obs.create_dataset(
-            "valid", shape=(len(rows), *first.shape), dtype=bool, chunks=chunks, **packed
+            "valid", shape=(len(rows), *shape), dtype=bool, chunks=chunks, **packed
         )
         for t, row in enumerate(rows):
-            stack[t] = row.touch.depth
             valid[t] = row.touch.valid
-        stack.attrs["units"] = "mm, float32 as recorded (bit for bit)"
         valid.attrs["units"] = "bool, pixels the sensor measured"
+
+
+def _depth_mm(obs: Any, rows: Sequence[PressRow], chunks: tuple[int, ...], packed: dict) -> None:
+    stack = obs.create_dataset(
+        "depth_mm", shape=(len(rows), *chunks[1:]), dtype=np.float32, chunks=chunks, **packed
+    )
+    for t, row in enumerate(rows):
+        stack[t] = row.touch.depth
+    stack.attrs["units"] = "mm, float32 as recorded (bit for bit)"
+
+
+def _depth_residual(
+    obs: Any, rows: Sequence[PressRow], chunks: tuple[int, ...], packed: dict
+) -> None:
+    """``obs/depth_residual`` (T, H, W) uint32 and ``obs/depth_kind`` (T,) (`export_depth`)."""
+    stack = obs.create_dataset(
+        "depth_residual", shape=(len(rows), *chunks[1:]), dtype=np.uint32, chunks=chunks, **packed
+    )
+    kinds = []
+    for t, row in enumerate(rows):
+        reference = row.touch.reference
+        if reference is None:
+            raise DataError(f"press {t} has a depth image but no reference image to code it by")
+        kind, stack[t] = encode_residual(np.asarray(row.touch.depth), reference)
+        kinds.append(kind)
+    stack.attrs.update(
+        {
+            "units": "zigzagged second differences (rows, then columns) of each press's exact "
+            "integer depth field; obs/depth_kind says which field; the float32 depth_mm, bit for "
+            "bit, is palpate.explore.runs.export_hdf5.read_depth_mm(demo) or the recipe in decode",
+            "decode": DECODE,
+            "step_mm": np.float32(STEP_MM),
+            "reference": "reference_depth_mm",
+            "bits_presses": kinds.count("bits"),
+        }
+    )
+    strings = h5py_strings()
+    kind = obs.create_dataset("depth_kind", data=np.array(kinds, dtype=object), dtype=strings)
+    kind.attrs["units"] = (
+        "steps: STEP_MM steps against the reference; absolute: STEP_MM steps; bits: float32 bit "
+        "patterns against the reference's (an image with no exact step field, always exact)"
+    )
+
+
+def read_depth_mm(demo: Any, index: int | slice = slice(None)) -> np.ndarray:
+    """The float32 depth images (mm) of an exported demo group, bit for bit as recorded.
+
+    Args:
+        demo: The h5py group ``data/demo_0`` (or any demo) of a palpate export.
+        index: Which presses (an int gives one (H, W) image, a slice a (T, H, W) stack).
+
+    Raises:
+        DataError: The group holds no depth images.
+    """
+    obs = demo["obs"]
+    if "depth_mm" in obs:
+        return np.asarray(obs["depth_mm"][index])
+    if "depth_residual" not in obs:
+        raise DataError(f"{demo.name} holds no depth images (the run kept none)")
+    reference = np.asarray(demo[obs["depth_residual"].attrs["reference"]][()])
+    codes, kinds = obs["depth_residual"][index], obs["depth_kind"][index]
+    if isinstance(index, int):
+        return decode_residual(_text(kinds), codes, reference)
+    images = [decode_residual(_text(k), c, reference) for k, c in zip(kinds, codes, strict=True)]
+    return np.stack(images) if images else np.zeros((0, *reference.shape), np.float32)
+
+
+def _text(value: Any) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
 
 
 def _ragged(demo: Any, rows: Sequence[PressRow], packed: dict[str, Any]) -> None:

@@ -26,6 +26,7 @@ __all__ = [
     "encode_arrays",
     "encode_depth",
     "encode_points",
+    "exact_field",
 ]
 
 CODE_KEY = "depth_code"
@@ -39,7 +40,7 @@ def encode_depth(depth: np.ndarray, reference: np.ndarray) -> dict[str, np.ndarr
     """Arrays that `decode_depth` turns back into ``depth`` exactly (float32 (H, W) mm)."""
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     reference = np.ascontiguousarray(reference, dtype=np.float32)
-    kind, field = _exact_field(depth, reference)
+    kind, field = exact_field(depth, reference)
     planes, width = _pack(_second_differences(field))
     info = {"kind": kind, "shape": list(depth.shape), "bytes": width}
     return {CODE_KEY: planes, _INFO_KEY: np.array(json.dumps(info))}
@@ -127,11 +128,13 @@ def decode_arrays(arrays: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
 # ---------------------------------------------------------------------- the integer field
 
 
-def _exact_field(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray]:
+def exact_field(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray]:
     """An exact integer field of ``depth`` and its kind, the most compact that is exact.
 
     0.01 mm steps against the reference, else absolute 0.01 mm steps (a sensor that quantizes its
-    output), else the differences of the float32 bit patterns (always exact).
+    output), else the differences of the float32 bit patterns (always exact). Kinds: ``steps``
+    (``reference + field * STEP_MM`` in float32), ``absolute`` (``field * STEP_MM``), ``bits``
+    (``field`` plus the reference's bit patterns, viewed as float32).
     """
     relative = np.rint((depth - reference) / STEP_MM)
     if _fits(relative):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from palpate.cli.options import writable_directory
 from palpate.explore.errors import ConfigurationError
-from palpate.explore.runs.export import COMPRESSIONS, FORMATS, export_run
+from palpate.explore.runs.export import COMPRESSIONS, DEPTHS, FORMATS, export_run
 
 __all__ = ["add_export"]
 
@@ -34,6 +34,14 @@ def add_export(sub: argparse._SubParsersAction) -> None:
         "hdf5plugin to write and to read)",
     )
     export.add_argument(
+        "--depth",
+        choices=DEPTHS,
+        default="residual",
+        help="HDF5 depth images: residual (obs/depth_residual, uint32, lossless, about a third "
+        "of float32's size; read_depth_mm or the recipe in its attributes gives depth_mm back "
+        "bit for bit) or mm (obs/depth_mm float32, as recorded, about three times larger)",
+    )
+    export.add_argument(
         "--out", metavar="PATH", help="output (default RUN_DIR.h5 or RUN_DIR-lerobot/)"
     )
     export.set_defaults(handler=_export)
@@ -44,7 +52,7 @@ def _export(args: argparse.Namespace) -> int:
     default = f"{run_dir.name}.h5" if args.format == "hdf5" else f"{run_dir.name}-lerobot"
     out = Path(args.out) if args.out else run_dir.with_name(default)
     _writable(out)
-    export_run(run_dir, out, args.format, args.compression)
+    export_run(run_dir, out, args.format, args.compression, args.depth)
     print(f"export: {run_dir} -> {out} ({args.format})")
     return 0
 

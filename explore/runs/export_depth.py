@@ -1,0 +1,65 @@
+"""Depth images as one uint32 residual image each, what the HDF5 export stores by default.
+
+The touch codec's exact integer field, its second differences and a zigzag, in int32 arithmetic
+(modulo 2**32), so that a generic filter (gzip + shuffle) packs what float32 noise defeats.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from palpate.explore.errors import DataError
+from palpate.explore.runs.touchcodec import STEP_MM, exact_field
+
+__all__ = ["DECODE", "KINDS", "decode_residual", "encode_residual"]
+
+KINDS = ("steps", "absolute", "bits")
+DECODE = (
+    "r = (code >> 1).astype(int32) ^ -(code & 1).astype(int32); "
+    "f = cumsum(cumsum(cumsum(cumsum(r, 1), 1), 0), 0) in int32 (wrapping) over (H, W); "
+    "steps: depth_mm = reference_depth_mm + f.astype(float32) * float32(step_mm); "
+    "absolute: depth_mm = f.astype(float32) * float32(step_mm); "
+    "bits: depth_mm = (f.view(uint32) + reference_depth_mm.view(uint32)).view(float32); "
+    "every operation in float32 or wrapping 32-bit integers, which gives the recorded bits"
+)
+
+
+def encode_residual(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray]:
+    """The kind of ``depth``'s exact field and its zigzagged second differences, uint32 (H, W).
+
+    Args:
+        depth: A float32 (H, W) depth image, mm.
+        reference: The run's reference image, same shape.
+    """
+    depth = np.ascontiguousarray(depth, dtype=np.float32)
+    kind, field = exact_field(depth, np.ascontiguousarray(reference, dtype=np.float32))
+    wrapped = field.astype(np.int32)  # modulo 2**32: the bits kind may span more than int32
+    rows = np.diff(wrapped, n=2, axis=0, prepend=np.zeros((2, wrapped.shape[1]), np.int32))
+    residual = np.diff(rows, n=2, axis=1, prepend=np.zeros((wrapped.shape[0], 2), np.int32))
+    # Zigzag: small residuals of either sign get zero high bytes, which shuffle + gzip remove.
+    return kind, ((residual << 1) ^ (residual >> 31)).view(np.uint32)
+
+
+def decode_residual(kind: str, code: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """The float32 depth image `encode_residual` gave ``code`` for, bit for bit.
+
+    Raises:
+        DataError: An unknown kind, or a code not of the reference's shape.
+    """
+    code = np.asarray(code, dtype=np.uint32)
+    reference = np.ascontiguousarray(reference, dtype=np.float32)
+    if code.shape != reference.shape:
+        raise DataError(
+            f"depth residual {code.shape} does not match the reference {reference.shape}"
+        )
+    residual = (code >> np.uint32(1)).astype(np.int32) ^ -(code & np.uint32(1)).astype(np.int32)
+    field = residual
+    for axis in (1, 1, 0, 0):
+        field = np.cumsum(field, axis=axis, dtype=np.int32)
+    if kind == "steps":
+        return reference + field.astype(np.float32) * STEP_MM
+    if kind == "absolute":
+        return field.astype(np.float32) * STEP_MM
+    if kind == "bits":
+        return (field.view(np.uint32) + reference.view(np.uint32)).view(np.float32)
+    raise DataError(f"unknown depth field kind {kind!r}; known: {', '.join(KINDS)}")
