@@ -11,7 +11,15 @@ import numpy as np
 from palpate.explore.errors import DataError
 from palpate.explore.runs.touchcodec import STEP_MM, exact_field
 
-__all__ = ["DECODE", "KINDS", "decode_residual", "encode_residual"]
+__all__ = [
+    "DECODE",
+    "DECODE_POINTS",
+    "KINDS",
+    "decode_points_residual",
+    "decode_residual",
+    "encode_points_residual",
+    "encode_residual",
+]
 
 KINDS = ("steps", "absolute", "bits")
 DECODE = (
@@ -20,8 +28,41 @@ DECODE = (
     "steps: depth_mm = reference_depth_mm + f.astype(float32) * float32(step_mm); "
     "absolute: depth_mm = f.astype(float32) * float32(step_mm); "
     "bits: depth_mm = (f.view(uint32) + reference_depth_mm.view(uint32)).view(float32); "
-    "every operation in float32 or wrapping 32-bit integers, which gives the recorded bits"
+    "every operation in float32 or wrapping 32-bit integers, which gives the recorded bits; "
+    "the reference image itself is coded so against a zero reference image"
 )
+
+DECODE_POINTS = (
+    "r = (code >> 1).astype(int32) ^ -(code & 1).astype(int32); "
+    "points_mm = cumsum(cumsum(r, 0), 0) in int32 (wrapping), viewed as float32"
+)
+
+
+def _zigzag(residual: np.ndarray) -> np.ndarray:
+    # Small residuals of either sign get zero high bytes, which shuffle + gzip remove.
+    return ((residual << 1) ^ (residual >> 31)).view(np.uint32)
+
+
+def _unzigzag(code: np.ndarray) -> np.ndarray:
+    return (code >> np.uint32(1)).astype(np.int32) ^ -(code & np.uint32(1)).astype(np.int32)
+
+
+def encode_points_residual(points: np.ndarray) -> np.ndarray:
+    """A float32 (N, C) array (point clouds in image order) as uint32 zigzagged residuals.
+
+    Second differences along N of each column's bit patterns, in wrapping int32.
+    """
+    bits = np.ascontiguousarray(points, dtype=np.float32).view(np.int32)
+    pad = np.zeros((2, *bits.shape[1:]), np.int32)
+    return _zigzag(np.diff(bits, n=2, axis=0, prepend=pad))
+
+
+def decode_points_residual(code: np.ndarray) -> np.ndarray:
+    """The float32 array `encode_points_residual` gave ``code`` for, bit for bit."""
+    field = _unzigzag(np.asarray(code, dtype=np.uint32))
+    for _ in range(2):
+        field = np.cumsum(field, axis=0, dtype=np.int32)
+    return field.view(np.float32)
 
 
 def encode_residual(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray]:
@@ -36,8 +77,7 @@ def encode_residual(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.n
     wrapped = field.astype(np.int32)  # modulo 2**32: the bits kind may span more than int32
     rows = np.diff(wrapped, n=2, axis=0, prepend=np.zeros((2, wrapped.shape[1]), np.int32))
     residual = np.diff(rows, n=2, axis=1, prepend=np.zeros((wrapped.shape[0], 2), np.int32))
-    # Zigzag: small residuals of either sign get zero high bytes, which shuffle + gzip remove.
-    return kind, ((residual << 1) ^ (residual >> 31)).view(np.uint32)
+    return kind, _zigzag(residual)
 
 
 def decode_residual(kind: str, code: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -52,8 +92,7 @@ def decode_residual(kind: str, code: np.ndarray, reference: np.ndarray) -> np.nd
         raise DataError(
             f"depth residual {code.shape} does not match the reference {reference.shape}"
         )
-    residual = (code >> np.uint32(1)).astype(np.int32) ^ -(code & np.uint32(1)).astype(np.int32)
-    field = residual
+    field = _unzigzag(code)
     for axis in (1, 1, 0, 0):
         field = np.cumsum(field, axis=axis, dtype=np.int32)
     if kind == "steps":

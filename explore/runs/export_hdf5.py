@@ -16,18 +16,34 @@ import numpy as np
 
 from palpate import __version__
 from palpate.explore.errors import ConfigurationError, DataError
-from palpate.explore.runs.export_depth import DECODE, decode_residual, encode_residual
+from palpate.explore.runs.export_depth import (
+    DECODE,
+    DECODE_POINTS,
+    decode_points_residual,
+    decode_residual,
+    encode_points_residual,
+    encode_residual,
+)
 from palpate.explore.runs.export_rows import PressRow, library, scalar_columns
 from palpate.explore.runs.journal import RunDirectory, to_json
 from palpate.explore.runs.touchcodec import STEP_MM
 
-__all__ = ["COMPRESSIONS", "DEPTHS", "FORMAT", "NO_DATA_CE", "read_depth_mm", "write_hdf5"]
+__all__ = [
+    "COMPRESSIONS",
+    "DEPTHS",
+    "FORMAT",
+    "NO_DATA_CE",
+    "read_depth_mm",
+    "read_reference_mm",
+    "write_hdf5",
+]
 
 FORMAT = "palpate-robomimic"
 COMPRESSIONS = ("gzip", "lzf", "blosc2-zstd")
 # residual: the exact integer field's residual, about a third of float32's bytes (BENCHMARKS.md 4);
 # mm: float32 depth a reader takes as it is.
 DEPTHS = ("residual", "mm")
+REFERENCE_RESIDUAL = "reference_depth_residual"
 NO_DATA_CE = math.log(2.0)  # the map before any press (p = 0.5 everywhere): the first reward's base
 GYM_ENV_TYPE = 2  # robomimic's EnvType.GYM_TYPE: the env is built with gymnasium.make
 FRAME = "workspace: origin at the plate's corner, x along the long side, y the short side, mm"
@@ -124,11 +140,10 @@ def write_hdf5(
         _episode_attrs(demo, run, len(rows))
         _steps(demo, rows, packed)
         _observations(demo.create_group("obs"), rows, packed, depth)
-        _ragged(demo, rows, packed)
+        _ragged(demo, rows, packed, depth)
         reference = rows[0].touch.reference
         if reference is not None:
-            image = demo.create_dataset("reference_depth_mm", data=reference, **packed)
-            image.attrs["units"] = "mm; the sensor's depth with nothing pressed, once per run"
+            _reference(demo, reference, packed, depth)
         _truth(demo, run, packed)
         # robomimic's filter keys: which demos make which split.
         out.create_dataset("mask/train", data=np.array([b"demo_0"]))
@@ -228,8 +243,10 @@ def _depth_residual(
     obs: Any, rows: Sequence[PressRow], chunks: tuple[int, ...], packed: dict
 ) -> None:
     """``obs/depth_residual`` (T, H, W) uint32 and ``obs/depth_kind`` (T,) (`export_depth`)."""
+    shape = (len(rows), *chunks[1:])
+    filters = _residual_filters(packed)
     stack = obs.create_dataset(
-        "depth_residual", shape=(len(rows), *chunks[1:]), dtype=np.uint32, chunks=chunks, **packed
+        "depth_residual", shape=shape, dtype=np.uint32, chunks=chunks, **filters
     )
     kinds = []
     for t, row in enumerate(rows):
@@ -245,7 +262,7 @@ def _depth_residual(
             "bit, is palpate.explore.runs.export_hdf5.read_depth_mm(demo) or the recipe in decode",
             "decode": DECODE,
             "step_mm": np.float32(STEP_MM),
-            "reference": "reference_depth_mm",
+            "reference": REFERENCE_RESIDUAL,
             "bits_presses": kinds.count("bits"),
         }
     )
@@ -255,6 +272,44 @@ def _depth_residual(
         "steps: STEP_MM steps against the reference; absolute: STEP_MM steps; bits: float32 bit "
         "patterns against the reference's (an image with no exact step field, always exact)"
     )
+
+
+def _reference(demo: Any, reference: np.ndarray, packed: dict[str, Any], depth: str) -> None:
+    """The reference image once: float32, or (``residual``) coded against zeros as depth is."""
+    units = "the sensor's depth with nothing pressed, once per run"
+    if depth == "mm":
+        demo.create_dataset("reference_depth_mm", data=reference, **packed)
+        demo["reference_depth_mm"].attrs["units"] = f"mm; {units}"
+        return
+    kind, code = encode_residual(reference, np.zeros_like(reference))
+    image = demo.create_dataset(REFERENCE_RESIDUAL, data=code, **_residual_filters(packed))
+    image.attrs.update(
+        {
+            "kind": kind,
+            "units": f"{units}, coded as obs/depth_residual against a zero image (read it with "
+            "read_reference_mm, or the decode recipe there with reference_depth_mm = 0)",
+        }
+    )
+
+
+def _residual_filters(packed: dict[str, Any]) -> dict[str, Any]:
+    # gzip -6: 3 % smaller than -4 on the residuals at 60 ms an image (BENCHMARKS.md 4).
+    return {**packed, "compression_opts": 6} if packed.get("compression") == "gzip" else packed
+
+
+def read_reference_mm(demo: Any) -> np.ndarray:
+    """The float32 reference image (mm) of an exported demo group, bit for bit.
+
+    Raises:
+        DataError: The group holds no reference image.
+    """
+    if "reference_depth_mm" in demo:
+        return np.asarray(demo["reference_depth_mm"][()])
+    if REFERENCE_RESIDUAL not in demo:
+        raise DataError(f"{demo.name} holds no reference image (the run kept no images)")
+    image = demo[REFERENCE_RESIDUAL]
+    code = np.asarray(image[()])
+    return decode_residual(_text(image.attrs["kind"]), code, np.zeros(code.shape, np.float32))
 
 
 def read_depth_mm(demo: Any, index: int | slice = slice(None)) -> np.ndarray:
@@ -272,7 +327,7 @@ def read_depth_mm(demo: Any, index: int | slice = slice(None)) -> np.ndarray:
         return np.asarray(obs["depth_mm"][index])
     if "depth_residual" not in obs:
         raise DataError(f"{demo.name} holds no depth images (the run kept none)")
-    reference = np.asarray(demo[obs["depth_residual"].attrs["reference"]][()])
+    reference = read_reference_mm(demo)
     codes, kinds = obs["depth_residual"][index], obs["depth_kind"][index]
     if isinstance(index, int):
         return decode_residual(_text(kinds), codes, reference)
@@ -284,7 +339,7 @@ def _text(value: Any) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
 
-def _ragged(demo: Any, rows: Sequence[PressRow], packed: dict[str, Any]) -> None:
+def _ragged(demo: Any, rows: Sequence[PressRow], packed: dict[str, Any], depth: str) -> None:
     """Training points and point clouds: one array each, with the press each row belongs to."""
     training = demo.create_group("training")
     xy = [row.touch.observations.xy for row in rows]
@@ -296,9 +351,29 @@ def _ragged(demo: Any, rows: Sequence[PressRow], packed: dict[str, Any]) -> None
     cloud = demo.create_group("cloud")
     clouds = [np.asarray(row.touch.cloud, dtype=np.float32).reshape(-1, 3) for row in rows]
     sizes = np.array([len(c) for c in clouds], dtype=np.int64)
-    _dataset(cloud, "points_mm", np.concatenate(clouds), "mm (x, y, deformation)", packed)
+    points = np.concatenate(clouds)
+    if depth == "mm":
+        _dataset(cloud, "points_mm", points, "mm (x, y, deformation)", packed)
+    else:
+        code = encode_points_residual(points)
+        kwargs = _residual_filters(packed) if code.size > 1 else {}
+        stored = cloud.create_dataset("points_residual", data=code, **kwargs)
+        stored.attrs.update(
+            {
+                "units": "points_mm (mm: x, y, deformation), coded: read_points_mm or decode",
+                "decode": DECODE_POINTS,
+            }
+        )
     offsets = np.concatenate([[0], np.cumsum(sizes)])
     _dataset(cloud, "offsets", offsets, "press t is points_mm[offsets[t]:offsets[t+1]]", packed)
+
+
+def read_points_mm(demo: Any) -> np.ndarray:
+    """Every press's point cloud, (N, 3) float32 mm, bit for bit (``cloud/offsets`` splits it)."""
+    cloud = demo["cloud"]
+    if "points_mm" in cloud:
+        return np.asarray(cloud["points_mm"][()])
+    return decode_points_residual(np.asarray(cloud["points_residual"][()]))
 
 
 def _truth(demo: Any, run: RunDirectory, packed: dict[str, Any]) -> None:
