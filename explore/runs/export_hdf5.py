@@ -44,6 +44,7 @@ COMPRESSIONS = ("gzip", "lzf", "blosc2-zstd")
 # mm: float32 depth a reader takes as it is.
 DEPTHS = ("residual", "mm")
 REFERENCE_RESIDUAL = "reference_depth_residual"
+GZIP_RESIDUAL_LEVEL = 9
 NO_DATA_CE = math.log(2.0)  # the map before any press (p = 0.5 everywhere): the first reward's base
 GYM_ENV_TYPE = 2  # robomimic's EnvType.GYM_TYPE: the env is built with gymnasium.make
 FRAME = "workspace: origin at the plate's corner, x along the long side, y the short side, mm"
@@ -293,8 +294,12 @@ def _reference(demo: Any, reference: np.ndarray, packed: dict[str, Any], depth: 
 
 
 def _residual_filters(packed: dict[str, Any]) -> dict[str, Any]:
-    # gzip -6: 3 % smaller than -4 on the residuals at 60 ms an image (BENCHMARKS.md 4).
-    return {**packed, "compression_opts": 6} if packed.get("compression") == "gzip" else packed
+    # gzip -9: 5 % smaller than -4 on the residuals, at 0.3 s an image (BENCHMARKS.md 4).
+    return (
+        {**packed, "compression_opts": GZIP_RESIDUAL_LEVEL}
+        if packed.get("compression") == "gzip"
+        else packed
+    )
 
 
 def read_reference_mm(demo: Any) -> np.ndarray:
@@ -356,7 +361,9 @@ def _ragged(demo: Any, rows: Sequence[PressRow], packed: dict[str, Any], depth: 
         _dataset(cloud, "points_mm", points, "mm (x, y, deformation)", packed)
     else:
         code = encode_points_residual(points)
-        kwargs = _residual_filters(packed) if code.size > 1 else {}
+        # One column a chunk: x, y on the pixel grid leave near-zero residuals, the deformation not.
+        column = (min(len(code), 1 << 16), 1)
+        kwargs = {**_residual_filters(packed), "chunks": column} if len(code) > 1 else {}
         stored = cloud.create_dataset("points_residual", data=code, **kwargs)
         stored.attrs.update(
             {
