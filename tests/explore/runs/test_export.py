@@ -1,7 +1,7 @@
 """Exports read back exactly: robomimic-style HDF5 with h5py, the LeRobot dataset with pyarrow.
 
-Also tests `cli.export`, `explore.runs.export_hdf5`, `explore.runs.export_lerobot` and
-`explore.runs.export_rows` (no test files of their own).
+Also tests `cli.export`, `explore.runs.export_hdf5`, `explore.runs.export_depth`,
+`explore.runs.export_lerobot` and `explore.runs.export_rows` (no test files of their own).
 """
 
 import json
@@ -15,6 +15,8 @@ from palpate.explore.episode import run_episode
 from palpate.explore.method.policies import ProposedPolicy
 from palpate.explore.method.settings import Budget, EpisodeSettings
 from palpate.explore.runs.export import export_run
+from palpate.explore.runs.export_depth import decode_residual, encode_residual
+from palpate.explore.runs.export_hdf5 import read_depth_mm, read_points_mm, read_reference_mm
 from palpate.explore.runs.export_lerobot import TASK
 from palpate.explore.runs.journal import RunDirectory
 from palpate.explore.views.operator import ScriptedOperator, SteeredPolicy
@@ -47,7 +49,7 @@ def _recorded(run_dir):
 
 @pytest.mark.parametrize("compression", ["gzip", "lzf"])
 def test_hdf5_in_robomimics_layout_holds_every_press_bit_for_bit(run_dir, tmp_path, compression):
-    out = export_run(run_dir, tmp_path / "run.h5", "hdf5", compression)
+    out = export_run(run_dir, tmp_path / "run.h5", "hdf5", compression, depth="mm")
     run, touches, steps = _recorded(run_dir)
     t = len(steps)
     with h5py.File(out, "r") as h5:
@@ -86,6 +88,90 @@ def test_hdf5_in_robomimics_layout_holds_every_press_bit_for_bit(run_dir, tmp_pa
             start, stop = demo["cloud/offsets"][index : index + 2]
             np.testing.assert_array_equal(demo["cloud/points_mm"][start:stop], touch.cloud)
         np.testing.assert_array_equal(demo["truth/clusters"][()], run.read_truth().clusters)
+
+
+def _numpy_decode(code, kind, reference, step_mm):
+    """The residual's recipe (the attribute ``decode``) in numpy alone, not palpate's code."""
+    r = (code >> np.uint32(1)).astype(np.int32) ^ -(code & np.uint32(1)).astype(np.int32)
+    f = np.cumsum(np.cumsum(r, axis=1, dtype=np.int32), axis=1, dtype=np.int32)
+    f = np.cumsum(np.cumsum(f, axis=0, dtype=np.int32), axis=0, dtype=np.int32)
+    if kind == "steps":
+        return reference + f.astype(np.float32) * np.float32(step_mm)
+    if kind == "absolute":
+        return f.astype(np.float32) * np.float32(step_mm)
+    assert kind == "bits"
+    return (f.view(np.uint32) + reference.view(np.uint32)).view(np.float32)
+
+
+def test_hdf5_residual_layout_rebuilds_depth_bit_for_bit_from_the_file_alone(run_dir, tmp_path):
+    out = export_run(run_dir, tmp_path / "run.h5", "hdf5")  # the default layout
+    _, touches, steps = _recorded(run_dir)
+    stacked = np.stack([touch.depth for touch in touches])
+    with h5py.File(out, "r") as h5:
+        demo = h5["data/demo_0"]
+        assert "depth_mm" not in demo["obs"] and "reference_depth_mm" not in demo
+        code = demo["obs/depth_residual"]
+        assert code.dtype == np.uint32 and code.shape == stacked.shape
+        assert code.chunks == (1, *stacked.shape[1:]) and code.compression == "gzip"
+        attrs = dict(code.attrs)
+        assert "cumsum" in attrs["decode"] and attrs["reference"] == "reference_depth_residual"
+        kinds = [k.decode() for k in demo["obs/depth_kind"][()]]
+        assert attrs["bits_presses"] == kinds.count("bits") and len(kinds) == len(steps)
+        ref_code = demo["reference_depth_residual"]
+        reference = _numpy_decode(
+            ref_code[()], ref_code.attrs["kind"], np.zeros(ref_code.shape, np.float32), 0.01
+        )
+        assert _same_bits(reference, touches[0].reference)
+        for t, kind in enumerate(kinds):
+            image = _numpy_decode(code[t], kind, reference, attrs["step_mm"])
+            assert _same_bits(image, stacked[t]), (t, kind)
+        assert _same_bits(read_depth_mm(demo), stacked)
+        assert _same_bits(read_depth_mm(demo, 2), stacked[2])
+        assert _same_bits(read_reference_mm(demo), touches[0].reference)
+        points = demo["cloud/points_residual"]
+        bits = (points[()] >> np.uint32(1)).astype(np.int32) ^ -(points[()] & np.uint32(1)).astype(
+            np.int32
+        )
+        cloud = np.cumsum(np.cumsum(bits, axis=0, dtype=np.int32), axis=0, dtype=np.int32)
+        offsets = demo["cloud/offsets"][()]
+        for t, touch in enumerate(touches):
+            expected = np.asarray(touch.cloud, np.float32).reshape(-1, 3)
+            assert _same_bits(cloud.view(np.float32)[offsets[t] : offsets[t + 1]], expected)
+        assert _same_bits(read_points_mm(demo), cloud.view(np.float32))
+        np.testing.assert_array_equal(demo["obs/valid"][()], [x.valid for x in touches])
+
+
+@pytest.mark.parametrize("kind", ["steps", "absolute", "bits"])
+def test_each_kind_of_exact_field_round_trips_through_the_residual(kind):
+    rng = np.random.default_rng(7)
+    reference = (10.0 + rng.normal(0, 0.3, (24, 20))).astype(np.float32)
+    steps = rng.integers(-400, 400, reference.shape)
+    if kind == "steps":
+        depth = reference + steps.astype(np.float32) * np.float32(0.01)
+    elif kind == "absolute":
+        depth = steps.astype(np.float32) * np.float32(0.01)
+    else:  # noise in the low mantissa bits, a sign change, -0.0, NaN: no step field is exact
+        depth = reference + rng.normal(0, 0.05, reference.shape).astype(np.float32)
+        depth[0, :3] = [-1.5, np.float32(-0.0), np.nan]
+    found, code = encode_residual(depth, reference)
+    assert found == kind and code.dtype == np.uint32
+    assert _same_bits(decode_residual(found, code, reference), depth)
+    assert _same_bits(_numpy_decode(code, found, reference, 0.01), depth)
+
+
+def test_an_unknown_depth_layout_is_refused_and_the_cli_offers_both(run_dir, tmp_path, capsys):
+    with pytest.raises(ConfigurationError, match="unknown depth layout 'png'"):
+        export_run(run_dir, tmp_path / "x.h5", "hdf5", depth="png")
+    assert not (tmp_path / "x.h5").exists()
+    status = main(["export", str(run_dir), "--out", str(tmp_path / "m.h5"), "--depth", "mm"])
+    assert status == 0
+    with h5py.File(tmp_path / "m.h5", "r") as h5:
+        assert h5["data/demo_0/obs/depth_mm"].dtype == np.float32
+        assert "depth_residual" not in h5["data/demo_0/obs"]
+    with pytest.raises(SystemExit) as exit_:
+        main(["export", str(run_dir), "--depth", "png", "--out", str(tmp_path / "y")])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "invalid choice: 'png'" in err and err.count("\n") == 1
 
 
 def test_hdf5_compression_is_checked_before_anything_is_written(run_dir, tmp_path):
