@@ -283,7 +283,9 @@ def _reference(demo: Any, reference: np.ndarray, packed: dict[str, Any], depth: 
         demo["reference_depth_mm"].attrs["units"] = f"mm; {units}"
         return
     kind, code = encode_residual(reference, np.zeros_like(reference))
-    image = demo.create_dataset(REFERENCE_RESIDUAL, data=code, **_residual_filters(packed))
+    # One chunk: the residual compresses better whole than in h5py's (80, 80) tiles.
+    filters = {**_residual_filters(packed), "chunks": code.shape}
+    image = demo.create_dataset(REFERENCE_RESIDUAL, data=code, **filters)
     image.attrs.update(
         {
             "kind": kind,

@@ -7,11 +7,13 @@ that script when the run format changes.
 import importlib.util
 import shlex
 
+import numpy as np
 import pytest
 
 from palpate.assets import asset_path
 from palpate.cli import main
 from palpate.cli.sample import copy_sample, next_commands
+from palpate.explore.runs.export_hdf5 import read_depth_mm
 from palpate.explore.runs.journal import RUN_FORMAT_VERSION, RunDirectory
 from palpate.sim.plate import BeadConfiguration
 
@@ -80,7 +82,13 @@ def test_export_hdf5_holds_every_press_of_the_sample(sample, capsys):
     assert main(["export", str(run), "--format", "hdf5", "--out", str(run.with_suffix(".h5"))]) == 0
     with h5py.File(run.with_suffix(".h5"), "r") as f:
         assert f["data/demo_0"].attrs["num_samples"] == 12
-        assert f["data/demo_0/obs/depth_mm"].shape == (12, 640, 640)
+        assert f["data/demo_0/obs/depth_residual"].shape == (12, 640, 640)
+        depth = read_depth_mm(f["data/demo_0"])
+    touches = RunDirectory.open(run)
+    expected = np.stack([touches.read_touch(i).depth for i in range(12)])
+    assert np.array_equal(depth.view(np.uint32), expected.view(np.uint32))
+    on_disk = sum(p.stat().st_size for p in run.rglob("*") if p.is_file())
+    assert run.with_suffix(".h5").stat().st_size <= on_disk  # issue 23's target, lossless
 
 
 @pytest.mark.skipif(not _has("rerun"), reason="needs the [viz] extra (rerun-sdk)")
