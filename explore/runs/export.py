@@ -9,12 +9,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from palpate.explore.errors import ConfigurationError, DataError
-from palpate.explore.runs.export_hdf5 import COMPRESSIONS, DEPTHS, write_hdf5
+from palpate.explore.runs.export_hdf5 import DEPTHS, write_hdf5
 from palpate.explore.runs.export_lerobot import write_lerobot
-from palpate.explore.runs.export_rows import INSTALL_HINT, press_rows
+from palpate.explore.runs.export_rows import press_rows
 from palpate.explore.runs.journal import RunDirectory
 
-__all__ = ["COMPRESSIONS", "DEPTHS", "FORMATS", "INSTALL_HINT", "export_run"]
+__all__ = ["FORMATS", "export_run"]
 
 # "parquet" was a Parquet dataset of its own layout; it is now the LeRobot dataset's.
 FORMATS = ("hdf5", "lerobot", "parquet")

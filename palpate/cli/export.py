@@ -10,7 +10,8 @@ from pathlib import Path
 
 from palpate.cli.options import writable_directory
 from palpate.explore.errors import ConfigurationError
-from palpate.explore.runs.export import COMPRESSIONS, DEPTHS, FORMATS, export_run
+from palpate.explore.runs.export import FORMATS, export_run
+from palpate.explore.runs.export_hdf5 import COMPRESSIONS, DEPTHS
 
 __all__ = ["add_export"]
 
