@@ -249,11 +249,13 @@ def _depth_residual(
     stack = obs.create_dataset(
         "depth_residual", shape=shape, dtype=np.uint32, chunks=chunks, **filters
     )
+    # Against the one reference the file holds (the first press's), whatever each press's is:
+    # the bits kind is exact against any reference, so the file decodes by itself.
+    reference = rows[0].touch.reference
+    if reference is None:
+        raise DataError("the presses have depth images but no reference image to code them by")
     kinds = []
     for t, row in enumerate(rows):
-        reference = row.touch.reference
-        if reference is None:
-            raise DataError(f"press {t} has a depth image but no reference image to code it by")
         kind, stack[t] = encode_residual(np.asarray(row.touch.depth), reference)
         kinds.append(kind)
     stack.attrs.update(

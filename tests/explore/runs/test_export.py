@@ -324,3 +324,21 @@ def test_an_output_that_cannot_be_written_is_one_line_of_palpates(run_dir, tmp_p
         err = capsys.readouterr().err
         assert err.startswith("palpate: error: ") and says in err and err.count("\n") == 1, err
         assert "Errno" not in err and "o_flags" not in err
+
+
+def test_presses_with_another_reference_still_decode_against_the_one_stored(run_dir, tmp_path):
+    """The file holds one reference; a press recorded against another is coded against it."""
+    import dataclasses
+
+    from palpate.explore.runs.export_hdf5 import write_hdf5
+    from palpate.explore.runs.export_rows import press_rows
+
+    run = RunDirectory.open(run_dir)
+    rows = press_rows(run)
+    moved = dataclasses.replace(rows[1].touch, reference=rows[1].touch.reference + 0.37)
+    rows[1] = dataclasses.replace(rows[1], touch=moved)
+    write_hdf5(run, rows, tmp_path / "r.h5")
+    with h5py.File(tmp_path / "r.h5", "r") as h5:
+        demo = h5["data/demo_0"]
+        assert _same_bits(read_depth_mm(demo), np.stack([row.touch.depth for row in rows]))
+        assert _same_bits(read_reference_mm(demo), rows[0].touch.reference)
