@@ -11,7 +11,7 @@ from pathlib import Path
 from palpate.cli.options import writable_directory
 from palpate.explore.errors import ConfigurationError
 from palpate.explore.runs.export import FORMATS, export_run
-from palpate.explore.runs.export_hdf5 import COMPRESSIONS
+from palpate.explore.runs.export_hdf5 import COMPRESSIONS, DEPTHS
 
 __all__ = ["add_export"]
 
@@ -35,6 +35,14 @@ def add_export(sub: argparse._SubParsersAction) -> None:
         "hdf5plugin to write and to read)",
     )
     export.add_argument(
+        "--depth",
+        choices=DEPTHS,
+        default="residual",
+        help="HDF5 depth images: residual (obs/depth_residual, uint32, lossless, about a third "
+        "of float32's size; read_depth_mm or the recipe in its attributes gives depth_mm back "
+        "bit for bit) or mm (obs/depth_mm float32, as recorded, about three times larger)",
+    )
+    export.add_argument(
         "--out", metavar="PATH", help="output (default RUN_DIR.h5 or RUN_DIR-lerobot/)"
     )
     export.set_defaults(handler=_export)
@@ -45,7 +53,7 @@ def _export(args: argparse.Namespace) -> int:
     default = f"{run_dir.name}.h5" if args.format == "hdf5" else f"{run_dir.name}-lerobot"
     out = Path(args.out) if args.out else run_dir.with_name(default)
     _writable(out)
-    export_run(run_dir, out, args.format, args.compression)
+    export_run(run_dir, out, args.format, args.compression, args.depth)
     print(f"export: {run_dir} -> {out} ({args.format})")
     return 0
 
