@@ -10,7 +10,7 @@ import csv
 import io
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 __all__ = [
@@ -185,11 +185,16 @@ def _text_table(table: Table) -> list[str]:
 
 def render_text(report: Report) -> str:
     """The fixed-width text the commands print."""
+    return _joined(report, _text_table)
+
+
+def _joined(report: Report, table_lines: Callable[[Table], list[str]]) -> str:
+    """The heading, each table's lines (a blank line between), then the notes."""
     lines = list(report.heading)
     for table in report.tables:
         if lines:
             lines.append("")
-        lines += _text_table(table)
+        lines += table_lines(table)
     if report.notes:
         lines += ["", *report.notes]
     return "\n".join(lines)
@@ -269,14 +274,7 @@ def _markdown_of(table: Table) -> list[str]:
 
 def render_markdown(report: Report) -> str:
     """The report as Markdown: paragraphs for the heading and notes, a pipe table per table."""
-    lines = list(report.heading)
-    for table in report.tables:
-        if lines:
-            lines.append("")
-        lines += _markdown_of(table)
-    if report.notes:
-        lines += ["", *report.notes]
-    return "\n".join(lines)
+    return _joined(report, _markdown_of)
 
 
 _RENDERERS = {
