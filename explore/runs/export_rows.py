@@ -43,7 +43,8 @@ def press_rows(run: RunDirectory) -> list[PressRow]:
         )
     raw = log.records
     decisions = {int(d["index"]): str(d.get("by", "operator")) for d in run.read_decisions()}
-    readable = run.readable_touches(images=bool(run.stores_images()))
+    touches = list(run.leading_touches())  # read and decoded once: checked and exported
+    readable = len(touches)
     if after := run.touches_after(readable):
         raise DataError(
             f"{_unreadable(run, readable)}, and {len(after)} presses are "
@@ -53,7 +54,8 @@ def press_rows(run: RunDirectory) -> list[PressRow]:
     _refuse_partial(run, raw, readable)
     records = [StepRecord.from_json(r) for r in raw]
     return [
-        PressRow(run.read_touch(i), records[i], decisions.get(i, "policy")) for i in range(readable)
+        PressRow(touch, record, decisions.get(i, "policy"))
+        for i, (touch, record) in enumerate(zip(touches, records, strict=False))
     ]
 
 

@@ -17,7 +17,7 @@ import re
 import time
 import uuid
 import zipfile
-from collections.abc import Container, Mapping, Sequence
+from collections.abc import Container, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -404,15 +404,22 @@ class RunDirectory:
             images: Decode each press's depth image too (slower: a resume checks them, so that
                 a damaged image is not carried into a finished run).
         """
-        count = 0
-        while self.touch_path(count).is_file():
+        return sum(1 for _ in self.leading_touches(images))
+
+    def leading_touches(self, images: bool = True) -> Iterator[RecordedTouch]:
+        """The consecutive readable presses from press 0, read in order.
+
+        The first damaged one ends them, and is reported.
+        """
+        index = 0
+        while self.touch_path(index).is_file():
             try:
-                self.read_touch(count, images=images)
+                touch = self.read_touch(index, images=images)
             except DataError as error:
-                log.warning("%s; keeping the %d presses before it", error, count)
-                break
-            count += 1
-        return count
+                log.warning("%s; keeping the %d presses before it", error, index)
+                return
+            yield touch
+            index += 1
 
     # ------------------------------------------------------------------ steps
 
