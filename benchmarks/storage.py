@@ -4,9 +4,11 @@ Runs the main job's episode (c01, proposed, 8 + 16 + 128) once in the current fo
 touches in the first format (float32 arrays), and times reading both; then compares candidate
 encodings of one bead press's depth image (float16, uint16 in 0.01 mm, the stored one, lzma) on the
 testbed's unquantized depth, on a sensor that quantizes to 0.01 mm, and on the synthetic rig camera.
-Writes benchmarks/results/storage.json and prints a table.
+Writes benchmarks/results/storage.json and prints a table. Times are wall clock and process CPU
+(every thread's), beside the load average; ``--cpus 1`` pins the process to one CPU.
 
-    .venv/bin/python benchmarks/storage.py [--budget 8,16,128] [--out FILE]
+    .venv/bin/python benchmarks/storage.py [--budget 8,16,128] [--out FILE] [--cpus N]
+    .venv/bin/python benchmarks/storage.py --packings RUN_DIR [--cpus N]
 """
 
 from __future__ import annotations
@@ -17,15 +19,18 @@ import importlib
 import io
 import json
 import lzma
+import os
 import platform
 import shutil
 import tempfile
 import time
 import zipfile
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+from unittest import mock
 
 import numpy as np
 
@@ -38,7 +43,7 @@ from palpate.explore.method.settings import Budget
 from palpate.explore.runs import journal
 from palpate.explore.runs.files import npz_bytes
 from palpate.explore.runs.journal import RunDirectory
-from palpate.explore.runs.touchcodec import decode_depth, encode_depth
+from palpate.explore.runs.touchcodec import PLANES_KEY, decode_depth, encode_depth
 from palpate.sim import BeadConfiguration, SimRig
 from palpate.sim.params import SensorParams
 
@@ -47,18 +52,42 @@ DEFAULT_OUT = ROOT / "benchmarks" / "results" / "storage.json"
 BEAD_PRESS = (150.3, 45.1)  # over a cluster of c01: the largest point cloud
 
 
+@contextmanager
+def _first_packing() -> Iterator[None]:
+    """Touch files written in the first packing (the planes as one array, one bzip2 member).
+
+    What every version 2 run written before the planes were packed one by one holds.
+    """
+    with mock.patch.object(journal, "encode_depth", lambda d, r, packed=False: encode_depth(d, r)):
+        yield
+
+
+class _Clock:
+    """Wall and process CPU seconds (all threads) since it started."""
+
+    def __init__(self) -> None:
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+
+    def lap(self) -> tuple[float, float]:
+        return time.perf_counter() - self.wall, time.process_time() - self.cpu
+
+
+def _load() -> list[float]:
+    return [round(v, 2) for v in os.getloadavg()]
+
+
 def _dir_bytes(path: Path) -> int:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
 
 
-def _read_all(path: Path) -> tuple[float, int]:
-    """Seconds to read every touch (images included) of a run directory, and their count."""
-    start = time.perf_counter()
+def _read_all(path: Path) -> tuple[float, float, int]:
+    """Wall and CPU seconds to read every touch (images included) of a run, and their count."""
+    clock = _Clock()
     run = RunDirectory.open(path)
     count = run.touch_count()
     for index in range(count):
         run.read_touch(index).to_touch()
-    return time.perf_counter() - start, count
+    return *clock.lap(), count
 
 
 def _rewrite_first_format(new: Path, old: Path) -> None:
@@ -75,6 +104,15 @@ def _rewrite_first_format(new: Path, old: Path) -> None:
         target.write_arrays(name, source.read_arrays(name))
 
 
+def _rewrite_touches(new: Path, copy: Path) -> None:
+    """Copy a run directory, its touches written again (by whatever packing is in force)."""
+    shutil.copytree(new, copy)
+    source, target = RunDirectory.open(new), RunDirectory.open(copy)
+    for index in range(source.touch_count()):
+        touch = source.read_touch(index).to_touch()
+        target.write_touch(index, touch, perceive(touch), save_images=True)
+
+
 def runs(budget: Budget, scratch: Path) -> dict[str, dict[str, float]]:
     rig = SimRig(BeadConfiguration.read(asset_path("configurations", "c01.txt")), seed=0)
     started = time.perf_counter()
@@ -82,42 +120,59 @@ def runs(budget: Budget, scratch: Path) -> dict[str, dict[str, float]]:
     wall_s = time.perf_counter() - started
     rig.close()
     _rewrite_first_format(scratch / "current", scratch / "format-1")
+    with _first_packing():
+        _rewrite_touches(scratch / "current", scratch / "first-packing")
     out = {}
-    for name in ("format-1", "current"):
+    for name in ("format-1", "first-packing", "current"):
         path = scratch / name
         touches = sum(p.stat().st_size for p in (path / "touches").iterdir())
-        read_s, count = _read_all(path)
+        read_s, read_cpu_s, count = _read_all(path)
         out[name] = {
             "presses": count,
             "run_bytes": _dir_bytes(path),
             "touch_bytes_per_press": touches / count,
             "read_s_per_press": read_s / count,
+            "read_cpu_s_per_press": read_cpu_s / count,
             "files_bytes": {
                 f.name: f.stat().st_size for f in sorted(path.iterdir()) if f.is_file()
             },
         }
-    for name, seconds in _write_times(scratch / "current", scratch / "writes").items():
+    for name, (seconds, cpu) in _write_times(scratch / "current", scratch / "writes").items():
         out[name]["write_s_per_press"] = seconds
+        out[name]["write_cpu_s_per_press"] = cpu
     out["current"]["episode_wall_s"] = wall_s
     out["current"]["rrd_bytes"] = _rrd_bytes(scratch / "current", scratch / "view.rrd")
     return out
 
 
-def _write_times(source_dir: Path, scratch: Path, presses: int = 20) -> dict[str, float]:
-    """Seconds to write (encode, compress, sync) one touch with its images, per format."""
+def _write_times(
+    source_dir: Path, scratch: Path, presses: int = 20
+) -> dict[str, tuple[float, float]]:
+    """Wall and CPU seconds to write (encode, compress, sync) one touch with its images."""
     source = RunDirectory.open(source_dir)
     touches = [source.read_touch(i).to_touch() for i in range(presses)]
     perceptions = [perceive(touch) for touch in touches]
     out = {}
-    for name, version in (("format-1", 1), ("current", journal.RUN_FORMAT_VERSION)):
+    for name, version in (
+        ("format-1", 1),
+        ("first-packing", journal.RUN_FORMAT_VERSION),
+        ("current", journal.RUN_FORMAT_VERSION),
+    ):
         run = RunDirectory.create(scratch / name, {"seed": 0})
         run.config["version"] = version
-        run.write_touch(0, touches[0], perceptions[0], save_images=True)  # the reference
-        start = time.perf_counter()
-        for index in range(1, presses):
-            run.write_touch(index, touches[index], perceptions[index], save_images=True)
-        out[name] = (time.perf_counter() - start) / (presses - 1)
+        with _first_packing() if name == "first-packing" else _nothing():
+            run.write_touch(0, touches[0], perceptions[0], save_images=True)  # the reference
+            clock = _Clock()
+            for index in range(1, presses):
+                run.write_touch(index, touches[index], perceptions[index], save_images=True)
+            wall, cpu = clock.lap()
+        out[name] = (wall / (presses - 1), cpu / (presses - 1))
     return out
+
+
+@contextmanager
+def _nothing() -> Iterator[None]:
+    yield
 
 
 def _rrd_bytes(run_dir: Path, rrd: Path) -> int | None:
@@ -277,24 +332,58 @@ def packings(run_dir: Path, presses: int = 16) -> dict[str, dict[str, float]]:
     run = RunDirectory.open(run_dir)
     step = max(1, run.touch_count() // presses)
     touches = [run.read_touch(i) for i in range(0, run.touch_count(), step)][:presses]
-    started = time.perf_counter()
+    n = len(touches)
+    clock = _Clock()
     planes = [encode_depth(t.depth, t.reference)["depth_code"] for t in touches]
-    encode_ms = 1e3 * (time.perf_counter() - started) / len(touches)
-    out: dict[str, dict[str, float]] = {"encode (every packing)": {"pack_ms": encode_ms}}
+    wall, cpu = clock.lap()
+    out: dict[str, dict[str, float]] = {
+        "encode (every packing)": {"pack_ms": 1e3 * wall / n, "pack_cpu_ms": 1e3 * cpu / n}
+    }
     for name, (pack, unpack) in _packers().items():
-        started = time.perf_counter()
+        clock = _Clock()
         blobs = [pack(p) for p in planes]
-        pack_ms = 1e3 * (time.perf_counter() - started) / len(touches)
-        started = time.perf_counter()
+        pack_wall, pack_cpu = clock.lap()
+        clock = _Clock()
         back = [b"".join(unpack(b) for b in blob) for blob in blobs]
-        unpack_ms = 1e3 * (time.perf_counter() - started) / len(touches)
+        unpack_wall, unpack_cpu = clock.lap()
         if any(a != p.tobytes() for a, p in zip(back, planes, strict=True)):
             raise AssertionError(f"{name} did not give the planes back")
         size = float(np.mean([sum(len(b) for b in blob) for blob in blobs]))
-        out[name] = {"bytes": size, "pack_ms": pack_ms, "unpack_ms": unpack_ms}
+        out[name] = {
+            "bytes": size,
+            "pack_ms": 1e3 * pack_wall / n,
+            "pack_cpu_ms": 1e3 * pack_cpu / n,
+            "unpack_ms": 1e3 * unpack_wall / n,
+            "unpack_cpu_ms": 1e3 * unpack_cpu / n,
+        }
+    out[_CODEC_ROW] = _codec_row(touches)
     for name, measure in _raw_packers().items():
         out[name] = {"bytes": float(np.mean([measure(t.depth) for t in touches]))}
     return out
+
+
+_CODEC_ROW = "touch codec: encode + bzip2 per plane in threads (stored, encode included)"
+
+
+def _codec_row(touches: list[Any]) -> dict[str, float]:
+    """The touch codec as a touch file stores it: the encoding and its packing, both ways."""
+    n = len(touches)
+    clock = _Clock()
+    encoded = [encode_depth(t.depth, t.reference, packed=True) for t in touches]
+    pack_wall, pack_cpu = clock.lap()
+    clock = _Clock()
+    back = [decode_depth(e, t.reference) for e, t in zip(encoded, touches, strict=True)]
+    unpack_wall, unpack_cpu = clock.lap()
+    for depth, touch in zip(back, touches, strict=True):
+        if not np.array_equal(depth.view(np.uint32), touch.depth.view(np.uint32)):
+            raise AssertionError("the touch codec did not give a depth image back")
+    return {
+        "bytes": float(np.mean([e[PLANES_KEY].size for e in encoded])),
+        "pack_ms": 1e3 * pack_wall / n,
+        "pack_cpu_ms": 1e3 * pack_cpu / n,
+        "unpack_ms": 1e3 * unpack_wall / n,
+        "unpack_cpu_ms": 1e3 * unpack_cpu / n,
+    }
 
 
 def sources() -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -329,10 +418,20 @@ def main() -> None:
         help="only compare ways to pack the encoded depth planes, on the touches of RUN_DIR "
         "(a run with images), into benchmarks/results/storage_packings.json",
     )
+    parser.add_argument(
+        "--cpus", type=int, help="run on this many CPUs (sched_setaffinity; default: all)"
+    )
     args = parser.parse_args()
+    if args.cpus is not None:
+        os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[: args.cpus])
+    cpus = len(os.sched_getaffinity(0))
     if args.packings is not None:
-        _print_packings(packings(args.packings), DEFAULT_OUT.with_name("storage_packings.json"))
+        name = "storage_packings.json" if args.cpus is None else f"storage_packings_{cpus}cpu.json"
+        load_before = _load()
+        rows = packings(args.packings)
+        _print_packings(rows, DEFAULT_OUT.with_name(name), cpus, [load_before, _load()])
         return
+    load_before = _load()
     with tempfile.TemporaryDirectory() as scratch:
         formats = runs(Budget.parse(args.budget), Path(scratch))
     candidates = {name: encodings(*pair) for name, pair in sources().items()}
@@ -341,6 +440,8 @@ def main() -> None:
         "machine": platform.platform(),
         "budget": args.budget,
         "run_format_version": journal.RUN_FORMAT_VERSION,
+        "cpus": cpus,
+        "load_average_1_5_15": [load_before, _load()],
         "formats": formats,
         "ratio_touch_bytes": before["touch_bytes_per_press"] / after["touch_bytes_per_press"],
         "ratio_run_bytes": before["run_bytes"] / after["run_bytes"],
@@ -348,11 +449,16 @@ def main() -> None:
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"{'format':10s} {'bytes/press':>12s} {'run MB':>8s} {'write ms':>9s} {'read ms':>8s}")
+    print(f"{cpus} CPUs, load average {result['load_average_1_5_15']}")
+    print(
+        f"{'format':14s} {'bytes/press':>12s} {'run MB':>8s} {'write ms':>9s} {'(cpu)':>6s} "
+        f"{'read ms':>8s} {'(cpu)':>6s}"
+    )
     for name, row in formats.items():
         print(
-            f"{name:10s} {row['touch_bytes_per_press']:12.0f} {row['run_bytes'] / 1e6:8.1f} "
-            f"{1e3 * row['write_s_per_press']:9.1f} {1e3 * row['read_s_per_press']:8.1f}"
+            f"{name:14s} {row['touch_bytes_per_press']:12.0f} {row['run_bytes'] / 1e6:8.1f} "
+            f"{1e3 * row['write_s_per_press']:9.1f} {1e3 * row['write_cpu_s_per_press']:6.1f} "
+            f"{1e3 * row['read_s_per_press']:8.1f} {1e3 * row['read_cpu_s_per_press']:6.1f}"
         )
     print(
         f"touches {result['ratio_touch_bytes']:.2f}x smaller, run {result['ratio_run_bytes']:.2f}x"
@@ -365,13 +471,24 @@ def main() -> None:
     print(f"\nwrote {args.out}")
 
 
-def _print_packings(rows: dict[str, dict[str, float]], out: Path) -> None:
-    out.write_text(json.dumps({"machine": platform.platform(), "packings": rows}, indent=2) + "\n")
-    print(f"{'packing':44s} {'bytes':>9s} {'pack ms':>8s} {'unpack ms':>9s}")
+def _print_packings(
+    rows: dict[str, dict[str, float]], out: Path, cpus: int, load: list[list[float]]
+) -> None:
+    record = {"machine": platform.platform(), "cpus": cpus, "load_average_1_5_15": load}
+    out.write_text(json.dumps({**record, "packings": rows}, indent=2) + "\n")
+    print(f"{cpus} CPUs, load average before and after {load}")
+    print(
+        f"{'packing':44s} {'bytes':>9s} {'pack ms':>8s} {'(cpu)':>6s} "
+        f"{'unpack ms':>9s} {'(cpu)':>6s}"
+    )
+    nan = float("nan")
     for name, row in rows.items():
         size = f"{row['bytes']:9.0f}" if "bytes" in row else f"{'':9s}"
-        times = f"{row.get('pack_ms', float('nan')):8.1f} {row.get('unpack_ms', float('nan')):9.1f}"
-        print(f"{name:44s} {size} {times}")
+        times = (
+            f"{row.get('pack_ms', nan):8.1f} {row.get('pack_cpu_ms', nan):6.1f} "
+            f"{row.get('unpack_ms', nan):9.1f} {row.get('unpack_cpu_ms', nan):6.1f}"
+        )
+        print(f"{name[:44]:44s} {size} {times}")
     print(f"wrote {out}")
 
 

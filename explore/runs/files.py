@@ -10,7 +10,7 @@ import json
 import os
 import zipfile
 import zlib
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Collection, Iterator, Mapping
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,19 +110,24 @@ def npz_bytes(
     arrays: Mapping[str, np.ndarray],
     method: int = zipfile.ZIP_DEFLATED,
     level: int | None = None,
+    stored: Collection[str] = (),
 ) -> bytes:
     """An ``.npz`` archive of ``arrays`` whose members are compressed with ``method``.
 
     `numpy.load` reads any method `zipfile` knows, at any ``level`` (None: the method's
-    default). Touches with images use bzip2: on the encoded depth planes of a 640 x 640 image it
-    packs a touch file 4.5 times (deflate: 3.6 times at level 1, 4.0 at level 9), at about 0.1 s
-    more per press than deflate's fastest level (``benchmarks/storage.py``), which the rig's
-    13 s press cycle does not notice.
+    default). Touches with images use bzip2 (on the encoded depth planes of a 640 x 640 image
+    it packs a touch file 4.5 times; deflate 3.6 times at level 1, 4.0 at level 9:
+    ``benchmarks/storage.py``). The arrays named in ``stored`` are written uncompressed: they
+    are compressed already (a touch's depth planes, packed in parallel threads).
     """
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", compression=method, compresslevel=level) as archive:
         for name, array in arrays.items():
-            with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
+            member_name: str | zipfile.ZipInfo = f"{name}.npy"
+            if name in stored:
+                member_name = zipfile.ZipInfo(f"{name}.npy")  # 1980-01-01, as zipfile dates all
+                member_name.compress_type = zipfile.ZIP_STORED
+            with archive.open(member_name, "w", force_zip64=True) as member:
                 np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
     return buffer.getvalue()
 

@@ -44,6 +44,7 @@ from palpate.explore.runs.files import (
 from palpate.explore.runs.touchcodec import (
     CODE_KEY,
     IMAGE_KEYS,
+    PLANES_KEY,
     decode_arrays,
     decode_depth,
     decode_points,
@@ -76,6 +77,8 @@ RUN_FORMAT = "palpate-run"
 RUN_FORMAT_VERSION = 2
 # Version 1 stored each depth image and point cloud as float32 arrays; version 2 stores them
 # losslessly encoded (`touchcodec`), about 4x smaller. Both read; a resumed run keeps its version.
+# A version 2 touch file written before the planes were packed one by one (``depth_code``, not
+# ``depth_planes``) reads as it is; an older palpate sees a newer file's image as absent.
 READABLE_VERSIONS = (1, 2)
 _TOUCH_NAME = re.compile(r"^(\d{5})\.npz$")
 
@@ -261,7 +264,7 @@ class RunDirectory:
             arrays["cloud"] = perception.cloud
         if save_images:
             if compact:
-                arrays.update(encode_depth(touch.depth, touch.reference))
+                arrays.update(encode_depth(touch.depth, touch.reference, packed=True))
             else:
                 arrays["depth"] = touch.depth
             reference, valid = self._run_images(touch)
@@ -269,7 +272,7 @@ class RunDirectory:
                 arrays["reference"] = touch.reference
             if not np.array_equal(touch.valid, valid):
                 arrays["valid"] = touch.valid
-        data = npz_bytes(arrays, *_touch_compression(compact, save_images))
+        data = npz_bytes(arrays, *_touch_compression(compact, save_images), stored=(PLANES_KEY,))
         fsync_write(self.touch_path(index), data)
         self._digests[index] = _digest(data)  # its step record carries it: no read back
 
@@ -311,7 +314,7 @@ class RunDirectory:
         reference = arrays.get("reference", self._reference if imaged else None)
         valid = arrays.get("valid", self._valid if imaged else None)
         depth = arrays.get("depth")
-        if CODE_KEY in arrays:
+        if CODE_KEY in arrays or PLANES_KEY in arrays:
             if reference is None:
                 raise DataError(f"{path}: an encoded depth image but no reference.npz")
             try:
@@ -674,7 +677,7 @@ def _digest(data: bytes) -> str:
 
 def _holds_image(keys: Container[str]) -> bool:
     """Whether a touch file's entries include its depth image (raw or encoded)."""
-    return "depth" in keys or CODE_KEY in keys
+    return "depth" in keys or CODE_KEY in keys or PLANES_KEY in keys
 
 
 def _touch_compression(compact: bool, images: bool) -> tuple[int, int | None]:

@@ -2,15 +2,21 @@
 
 The field is the depth in 0.01 mm steps (against the reference, or absolute) when that is exact,
 else the difference of the float32 bit patterns (always exact); its second differences along both
-axes are zigzagged into the fewest byte planes, which the ``.npz`` deflate then shrinks.
-Decoding is integer arithmetic, so every depth image comes back bit for bit (chosen by measurement:
+axes are zigzagged into the fewest byte planes. A touch file packs each plane as its own bzip2
+stream, compressed in parallel threads (`PLANES_KEY`); files written before that hold the planes as
+one array that the ``.npz`` member's compression packs (`CODE_KEY`), and still read. Decoding is
+integer arithmetic, so every depth image comes back bit for bit (chosen by measurement:
 ``benchmarks/storage.py``).
 """
 
 from __future__ import annotations
 
+import bz2
 import json
-from collections.abc import Mapping
+import os
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -19,6 +25,8 @@ from palpate.explore.errors import DataError
 __all__ = [
     "CODE_KEY",
     "IMAGE_KEYS",
+    "PACKING",
+    "PLANES_KEY",
     "STEP_MM",
     "decode_arrays",
     "decode_depth",
@@ -29,25 +37,56 @@ __all__ = [
     "exact_field",
 ]
 
-CODE_KEY = "depth_code"
+CODE_KEY = "depth_code"  # the byte planes as one array (the first packing: whole-member bzip2)
+PLANES_KEY = "depth_planes"  # each byte plane its own bzip2 stream, concatenated
 _INFO_KEY = "depth_codec"
-IMAGE_KEYS = ("depth", CODE_KEY, _INFO_KEY, "reference", "valid")  # what a touch's images are
+IMAGE_KEYS = ("depth", CODE_KEY, PLANES_KEY, _INFO_KEY, "reference", "valid")  # a touch's images
+PACKING = "bzip2-planes"  # the `PLANES_KEY` packing's tag in the info record
 _ENCODED = "__code"  # suffix of a float32 raster stored by `encode_arrays`
 STEP_MM = np.float32(0.01)  # a sensor that reports depth in 0.01 mm is stored as such
+# A plane with fewer nonzero bytes than 1 in _SPARSE (the top plane of a bits field, mostly) is
+# stored as its nonzero positions and values: bzip2 spends 2.5 ms on 400 kB of zeros.
+_SPARSE = 64
+_SAMPLE = 61  # a step field is first tried on every 61st pixel: most images are refused there
 
 
-def encode_depth(depth: np.ndarray, reference: np.ndarray) -> dict[str, np.ndarray]:
-    """Arrays that `decode_depth` turns back into ``depth`` exactly (float32 (H, W) mm)."""
+def encode_depth(
+    depth: np.ndarray, reference: np.ndarray, packed: bool = False
+) -> dict[str, np.ndarray]:
+    """Arrays that `decode_depth` turns back into ``depth`` exactly (float32 (H, W) mm).
+
+    Args:
+        depth: The depth image, mm.
+        reference: The reference image it is encoded against, mm.
+        packed: Compress each byte plane as its own bzip2 stream, the planes in parallel
+            threads (a touch file's form: its member is then stored as is). Else the planes
+            are one uint8 array that the ``.npz`` member's compression packs (a raster's form).
+    """
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     reference = np.ascontiguousarray(reference, dtype=np.float32)
-    kind, field = exact_field(depth, reference)
-    planes, width = _pack(_second_differences(field))
-    info = {"kind": kind, "shape": list(depth.shape), "bytes": width}
-    return {CODE_KEY: planes, _INFO_KEY: np.array(json.dumps(info))}
+    if not packed:
+        kind, field = exact_field(depth, reference)
+        planes, width = _pack(_second_differences(field))
+        info = {"kind": kind, "shape": list(depth.shape), "bytes": width}
+        return {CODE_KEY: planes, _INFO_KEY: np.array(json.dumps(info))}
+    kind, field32 = _field32(depth, reference)
+    blobs = _map(_compress_plane, list(_planes32(_second_differences32(field32))))
+    packed_info = {
+        "kind": kind,
+        "shape": list(depth.shape),
+        "bytes": len(blobs),
+        "packing": PACKING,
+        "coders": [coder for coder, _ in blobs],
+        "sizes": [len(blob) for _, blob in blobs],
+    }
+    return {
+        PLANES_KEY: np.frombuffer(b"".join(blob for _, blob in blobs), np.uint8),
+        _INFO_KEY: np.array(json.dumps(packed_info)),
+    }
 
 
 def decode_depth(arrays: Mapping[str, np.ndarray], reference: np.ndarray) -> np.ndarray:
-    """The depth image `encode_depth` stored, float32 mm, bit for bit.
+    """The depth image `encode_depth` stored, float32 mm, bit for bit (either packing).
 
     Raises:
         DataError: The arrays are not an encoded depth image of ``reference``'s shape.
@@ -55,10 +94,17 @@ def decode_depth(arrays: Mapping[str, np.ndarray], reference: np.ndarray) -> np.
     try:
         info = json.loads(str(arrays[_INFO_KEY]))
         shape, kind, width = tuple(info["shape"]), info["kind"], int(info["bytes"])
-        field = _integrate(_unpack(arrays[CODE_KEY], width).reshape(shape))
-    except (KeyError, ValueError, TypeError) as error:
+        packing = info.get("packing")
+        if packing == PACKING:
+            residual = _unpack_planes(arrays[PLANES_KEY], info, int(np.prod(shape)))
+            field = _integrate32(residual.reshape(shape))
+        elif packing is None:
+            field = _integrate(_unpack(arrays[CODE_KEY], width).reshape(shape))
+        else:
+            raise DataError(f"unknown depth packing {packing!r}")
+    except (KeyError, ValueError, TypeError, OSError, EOFError) as error:
         raise DataError(f"malformed encoded depth image ({error!r})") from None
-    reference = np.asarray(reference, dtype=np.float32)
+    reference = np.ascontiguousarray(reference, dtype=np.float32)
     if reference.shape != shape:
         raise DataError(
             f"encoded depth image {shape} does not match the reference {reference.shape}"
@@ -67,6 +113,8 @@ def decode_depth(arrays: Mapping[str, np.ndarray], reference: np.ndarray) -> np.
         return _from_steps(field, reference)
     if kind == "absolute":
         return _from_steps(field, None)
+    if kind == "bits" and packing is not None:
+        return (field.view(np.uint32) + reference.view(np.uint32)).view(np.float32)
     if kind == "bits":
         return (field + _bits(reference)).astype(np.uint32).view(np.float32)
     raise DataError(f"unknown depth encoding {kind!r}")
@@ -136,17 +184,52 @@ def exact_field(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarr
     (``reference + field * STEP_MM`` in float32), ``absolute`` (``field * STEP_MM``), ``bits``
     (``field`` plus the reference's bit patterns, viewed as float32).
     """
-    relative = np.rint((depth - reference) / STEP_MM)
-    if _fits(relative):
-        steps = relative.astype(np.int64)  # checked as stored: an integer has no -0.0
-        if _same_bits(_from_steps(steps, reference), depth):
-            return "steps", steps
-    absolute = np.rint(depth / STEP_MM)
-    if _fits(absolute):
-        steps = absolute.astype(np.int64)
-        if _same_bits(_from_steps(steps, None), depth):
-            return "absolute", steps
+    kind, steps = _step_field(depth, reference)
+    if steps is not None:
+        return kind, steps.astype(np.int64)
     return "bits", _bits(depth) - _bits(reference)
+
+
+def _field32(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray]:
+    """`exact_field` as int32 in wrapping arithmetic (a bits field is exact modulo 2**32)."""
+    kind, steps = _step_field(depth, reference)
+    if steps is not None:
+        return kind, steps.astype(np.int32)
+    return "bits", (depth.view(np.uint32) - reference.view(np.uint32)).view(np.int32)
+
+
+def _step_field(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray | None]:
+    """The 0.01 mm steps (float32 integers) that reproduce ``depth`` exactly, and their kind.
+
+    Against the reference, else absolute; ``("bits", None)`` when neither is exact. Each is
+    tried on every `_SAMPLE`-th pixel first: a pixel that is not exact there refuses the whole
+    image just as the full test would, at a fiftieth of its cost.
+    """
+    flat_depth, flat_reference = depth.ravel(), reference.ravel()
+    sample = slice(None, None, _SAMPLE)
+    for kind, base, flat_base in (
+        ("steps", reference, flat_reference),
+        ("absolute", None, None),
+    ):
+        few = flat_depth[sample]
+        if not _steps_exact(few, None if flat_base is None else flat_base[sample]):
+            continue
+        steps = _steps_of(depth, base)
+        if steps is not None and _same_bits(_from_steps(steps, base), depth):
+            return kind, steps
+    return "bits", None
+
+
+def _steps_exact(depth: np.ndarray, base: np.ndarray | None) -> bool:
+    steps = _steps_of(depth, base)
+    return steps is not None and _same_bits(_from_steps(steps, base), depth)
+
+
+def _steps_of(depth: np.ndarray, base: np.ndarray | None) -> np.ndarray | None:
+    """``depth`` (less ``base``) in 0.01 mm steps as float32 integers; None past int32."""
+    steps = np.rint((depth if base is None else depth - base) / STEP_MM)
+    # Checked as stored: an integer has no -0.0, so the round trip compares bit patterns.
+    return steps + np.float32(0) if _fits(steps) else None
 
 
 def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
@@ -179,6 +262,17 @@ def _integrate(residual: np.ndarray) -> np.ndarray:
     return np.cumsum(np.cumsum(field, axis=0), axis=0)
 
 
+def _second_differences32(field: np.ndarray) -> np.ndarray:
+    """`_second_differences` of an int32 field, wrapping: `_integrate32` inverts it mod 2**32."""
+    rows = np.diff(field, n=2, axis=0, prepend=np.zeros((2, field.shape[1]), np.int32))
+    return np.diff(rows, n=2, axis=1, prepend=np.zeros((field.shape[0], 2), np.int32))
+
+
+def _integrate32(residual: np.ndarray) -> np.ndarray:
+    field = np.cumsum(np.cumsum(residual, axis=1, dtype=np.int32), axis=1, dtype=np.int32)
+    return np.cumsum(np.cumsum(field, axis=0, dtype=np.int32), axis=0, dtype=np.int32)
+
+
 # ---------------------------------------------------------------------- byte planes
 
 
@@ -198,3 +292,81 @@ def _unpack(planes: np.ndarray, width: int) -> np.ndarray:
     full[:, :width] = planes.T
     zigzag = full.view(np.uint64).ravel()
     return ((zigzag >> np.uint64(1)).astype(np.int64)) ^ -((zigzag & np.uint64(1)).astype(np.int64))
+
+
+def _planes32(values: np.ndarray) -> np.ndarray:
+    """Zigzag int32 ``values`` into the fewest byte planes, ``(width, n)`` uint8, width <= 4."""
+    flat = values.ravel()
+    zigzag = ((flat << 1) ^ (flat >> 31)).view(np.uint32)
+    top = int(zigzag.max()) if zigzag.size else 0
+    width = max(1, (top.bit_length() + 7) // 8)
+    return np.ascontiguousarray(zigzag.view(np.uint8).reshape(-1, 4)[:, :width].T)
+
+
+def _compress_plane(plane: np.ndarray) -> tuple[str, bytes]:
+    """One byte plane as a bzip2 stream: of its bytes, or of its nonzero positions and values."""
+    if np.count_nonzero(plane) * _SPARSE < plane.size:
+        where = np.flatnonzero(plane)
+        gaps = np.diff(where, prepend=-1).astype("<u4")
+        return "bzip2-sparse", bz2.compress(gaps.tobytes() + plane[where].tobytes(), 9)
+    return "bzip2", bz2.compress(plane.data, 9)
+
+
+def _unpack_planes(blob: np.ndarray, info: Mapping[str, Any], pixels: int) -> np.ndarray:
+    """The int32 residual that `_planes32` and `_compress_plane` packed into ``blob``."""
+    coders, sizes = list(info["coders"]), [int(n) for n in info["sizes"]]
+    data = np.asarray(blob, dtype=np.uint8).tobytes()
+    if len(coders) != len(sizes) or not 1 <= len(sizes) <= 4 or sum(sizes) != len(data):
+        raise ValueError(f"plane sizes {sizes} do not add up to {len(data)} bytes")
+    ends = np.cumsum(sizes).tolist()
+    starts = [0, *ends[:-1]]
+    chunks = [(str(c), data[a:b], pixels) for c, a, b in zip(coders, starts, ends, strict=True)]
+    zigzag = np.zeros((pixels, 4), np.uint8)
+    for index, plane in enumerate(_map(_decompress_plane, chunks)):
+        zigzag[:, index] = plane
+    values = zigzag.view(np.uint32).ravel()
+    return (values >> np.uint32(1)).view(np.int32) ^ -(values & np.uint32(1)).view(np.int32)
+
+
+def _decompress_plane(chunk: tuple[str, bytes, int]) -> np.ndarray:
+    coder, blob, pixels = chunk
+    raw = bz2.decompress(blob)
+    if coder == "bzip2":
+        plane = np.frombuffer(raw, np.uint8)
+    elif coder == "bzip2-sparse":
+        count = len(raw) // 5
+        where = np.cumsum(np.frombuffer(raw[: 4 * count], "<u4").astype(np.int64)) - 1
+        plane = np.zeros(pixels, np.uint8)
+        plane[where] = np.frombuffer(raw[4 * count :], np.uint8)
+    else:
+        raise ValueError(f"unknown plane coder {coder!r}")
+    if plane.size != pixels:
+        raise ValueError(f"a plane of {plane.size} bytes for {pixels} pixels")
+    return plane
+
+
+# ---------------------------------------------------------------------- threads
+
+_T = TypeVar("_T")
+_R = TypeVar("_R")
+_MAX_THREADS = 4  # a depth image has at most four planes
+_POOLS: dict[int, ThreadPoolExecutor] = {}  # by process id: a forked child starts its own
+
+
+def _workers() -> int:
+    """CPUs this process may run on (``taskset`` counts): bzip2 releases the GIL."""
+    sched = getattr(os, "sched_getaffinity", None)
+    return len(sched(0)) if sched is not None else os.cpu_count() or 1
+
+
+def _map(function: Callable[[_T], _R], items: Sequence[_T]) -> list[_R]:
+    """``[function(item) for item in items]``, on a thread pool when more than one CPU is free."""
+    workers = min(_MAX_THREADS, _workers())
+    if workers <= 1 or len(items) <= 1:
+        return [function(item) for item in items]
+    pid = os.getpid()
+    pool = _POOLS.get(pid)
+    if pool is None:
+        _POOLS.clear()  # a parent's pool has no threads in this process
+        pool = _POOLS[pid] = ThreadPoolExecutor(workers, thread_name_prefix="touchcodec")
+    return list(pool.map(function, items))

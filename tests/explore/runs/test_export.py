@@ -261,15 +261,29 @@ def test_datasets_loads_the_lerobot_export_with_the_cards_features(run_dir, lero
 
 
 def test_lerobots_dataset_class_reads_the_export(run_dir, lerobot_dir):
+    # Tried with lerobot 0.4.4 (dataset format v3.0), the newest PyPI serves for Python 3.11.
     lerobot = pytest.importorskip(
         "lerobot.datasets.lerobot_dataset", reason="LeRobot (and PyTorch) not installed"
     )
     _, touches, steps = _recorded(run_dir)
     dataset = lerobot.LeRobotDataset("palpate/run", root=lerobot_dir)
     assert dataset.num_frames == len(steps) and dataset.num_episodes == 1
-    frame = dataset[1]
-    assert _same_bits(frame["observation.depth"].numpy(), touches[1].depth)
-    assert frame["task"] == TASK
+    assert dataset.meta.info["codebase_version"] == "v3.0"
+    info = json.loads((lerobot_dir / "meta" / "info.json").read_text())
+
+    def shapes(features):
+        return {k: (v["dtype"], tuple(v["shape"])) for k, v in features.items()}
+
+    assert shapes(dataset.features) == shapes(info["features"])
+    assert dataset.features["observation.depth"]["shape"] == touches[0].depth.shape
+    for index, (touch, step) in enumerate(zip(touches, steps, strict=True)):
+        frame = dataset[index]
+        assert _same_bits(frame["observation.depth"].numpy(), touch.depth)
+        assert np.array_equal(frame["observation.valid"].numpy(), touch.valid)
+        assert int(frame["frame_index"]) == index and int(frame["episode_index"]) == 0
+        # LeRobot hands a policy float64 columns as float32 tensors.
+        np.testing.assert_array_equal(frame["action"].numpy(), np.float32([step["x"], step["y"]]))
+        assert frame["task"] == TASK and frame["phase"] == step["phase"]
 
 
 def test_export_refuses_to_overwrite_and_unknown_formats(run_dir, tmp_path, capsys):

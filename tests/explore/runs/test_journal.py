@@ -41,10 +41,14 @@ def test_touch_round_trip_with_and_without_images(tmp_path):
     np.testing.assert_array_equal(second.cloud, perceive(_touch(x=30.0)).cloud)
     with pytest.raises(DataError, match="without images"):
         second.to_touch()
-    # bzip2 where the depth planes are, deflate's fastest level where the cloud is all there is.
+    # bzip2 where the depth planes are (packed already, so stored), deflate's fastest level where
+    # the cloud is all there is.
     for index, method in ((0, zipfile.ZIP_BZIP2), (1, zipfile.ZIP_DEFLATED)):
         with zipfile.ZipFile(run.touch_path(index)) as archive:
-            assert {info.compress_type for info in archive.infolist()} == {method}
+            methods = {info.filename: info.compress_type for info in archive.infolist()}
+        planes = methods.pop("depth_planes.npy", None)
+        assert set(methods.values()) == {method}
+        assert planes == (zipfile.ZIP_STORED if index == 0 else None)
 
 
 def test_create_refuses_a_directory_that_holds_a_run(tmp_path):

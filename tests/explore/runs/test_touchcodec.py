@@ -1,9 +1,10 @@
 """The compact touch format: every depth image and point cloud comes back bit for bit, and run
-directories of the first format still read.
+directories of the first format, and touch files of the first packing, still read.
 
 Also tests `explore.runs.results` (no test file of its own).
 """
 
+import json
 import shutil
 from pathlib import Path
 
@@ -18,12 +19,16 @@ from palpate.explore.episode import run_episode
 from palpate.explore.method.perception import perceive
 from palpate.explore.method.policies import ProposedPolicy
 from palpate.explore.playback import replay_run
+from palpate.explore.runs import touchcodec
 from palpate.explore.runs.journal import RunDirectory
 from palpate.explore.runs.results import load_result
 from palpate.explore.runs.touchcodec import decode_depth, decode_points, encode_depth, encode_points
 from tests.explore.analytic_rig import DiscRig, cluster_centres
 
 OLD_RUN = Path(__file__).resolve().parents[2] / "data" / "run-format-1"
+# Written by the first packing (the byte planes as one bzip2 member), before the planes were
+# packed one by one; how: make_fixture.py.txt beside it.
+FIRST_PACKING = Path(__file__).resolve().parents[2] / "data" / "run-format-2"
 
 finite32 = st.floats(-1e6, 1e6, width=32, allow_nan=False, allow_subnormal=True)
 
@@ -41,7 +46,13 @@ def _same_bits(a, b):
 )
 def test_any_float32_depth_image_comes_back_bit_for_bit(depth, data):
     reference = data.draw(hnp.arrays(np.float32, depth.shape, elements=finite32))
-    assert _same_bits(decode_depth(encode_depth(depth, reference), reference), depth)
+    for packed in (False, True):
+        encoded = encode_depth(depth, reference, packed=packed)
+        assert _same_bits(decode_depth(encoded, reference), depth)
+
+
+def _info(encoded):
+    return json.loads(str(encoded["depth_codec"]))
 
 
 def test_the_exact_integer_field_is_chosen_by_what_is_exact():
@@ -53,9 +64,59 @@ def test_the_exact_integer_field_is_chosen_by_what_is_exact():
     ) * np.float32(0.01)
     absolute = np.rint(noisy / np.float32(0.01)).astype(np.float32) * np.float32(0.01)
     for depth, kind in ((noisy, "bits"), (relative, "steps"), (absolute, "absolute")):
-        encoded = encode_depth(depth, reference)
-        assert f'"kind": "{kind}"' in str(encoded["depth_codec"])
-        assert _same_bits(decode_depth(encoded, reference), depth)
+        assert touchcodec.exact_field(depth, reference)[0] == kind
+        for packed in (False, True):
+            encoded = encode_depth(depth, reference, packed=packed)
+            assert _info(encoded)["kind"] == kind
+            assert _same_bits(decode_depth(encoded, reference), depth)
+    # One pixel off the 0.01 mm grid, where the sample of pixels tried first does not look.
+    almost = relative.copy()
+    almost.ravel()[1] = np.nextafter(almost.ravel()[1], np.float32(100))
+    assert touchcodec.exact_field(almost, reference)[0] == "bits"
+    assert _same_bits(decode_depth(encode_depth(almost, reference, packed=True), reference), almost)
+
+
+def test_each_plane_is_its_own_stream_and_a_nearly_empty_one_is_stored_sparse():
+    rng = np.random.default_rng(2)
+    reference = np.full((64, 64), 20.0, np.float32)
+    depth = reference + rng.normal(0, 1e-4, reference.shape).astype(np.float32)
+    depth[10, 20] = 5.0  # a few large residuals fill the top plane
+    encoded = encode_depth(depth, reference, packed=True)
+    info = _info(encoded)
+    assert info["packing"] == "bzip2-planes" and len(info["coders"]) == info["bytes"]
+    assert info["coders"][0] == "bzip2" and info["coders"][-1] == "bzip2-sparse"
+    assert sum(info["sizes"]) == encoded["depth_planes"].size
+    assert _same_bits(decode_depth(encoded, reference), depth)
+    flat = np.zeros_like(reference)
+    assert _same_bits(decode_depth(encode_depth(flat, flat, packed=True), flat), flat)
+
+
+def test_the_bytes_do_not_depend_on_the_threads(monkeypatch):
+    rng = np.random.default_rng(3)
+    reference = (10 + rng.random((80, 80))).astype(np.float32)
+    depth = reference + rng.normal(0, 0.3, reference.shape).astype(np.float32)
+    threaded = encode_depth(depth, reference, packed=True)
+    monkeypatch.setattr(touchcodec, "_workers", lambda: 1)
+    alone = encode_depth(depth, reference, packed=True)
+    assert np.array_equal(threaded["depth_planes"], alone["depth_planes"])
+    assert str(threaded["depth_codec"]) == str(alone["depth_codec"])
+    assert _same_bits(decode_depth(threaded, reference), depth)
+
+
+def test_files_of_the_first_packing_still_read_bit_for_bit():
+    run = RunDirectory.open(FIRST_PACKING)
+    expected = np.load(FIRST_PACKING / "expected.npz")
+    for index in range(run.touch_count()):
+        assert "depth_code" in np.load(run.touch_path(index)).files
+        recorded = run.read_touch(index)
+        assert _same_bits(recorded.depth, expected[f"depth_{index:05d}"])
+        assert _same_bits(recorded.cloud, expected[f"cloud_{index:05d}"])
+        assert run.read_touch(index, images=False).depth is None
+    assert run.stores_images()
+    for kind in ("bits", "steps", "absolute"):
+        arrays = dict(np.load(FIRST_PACKING / f"codec-{kind}.npz"))
+        assert _info(arrays)["kind"] == kind and "packing" not in _info(arrays)
+        assert _same_bits(decode_depth(arrays, arrays["reference"]), arrays["expected"])
 
 
 def test_clouds_come_back_bit_for_bit_and_bad_codes_are_data_errors():
@@ -68,6 +129,17 @@ def test_clouds_come_back_bit_for_bit_and_bad_codes_are_data_errors():
         decode_depth(encoded, np.zeros((5, 4), np.float32))
     with pytest.raises(DataError, match="malformed encoded depth"):
         decode_depth({"depth_code": encoded["depth_code"]}, reference)
+    packed = encode_depth(reference + 1, reference, packed=True)
+    blob, info = packed["depth_planes"], _info(packed)
+    with pytest.raises(DataError, match="malformed encoded depth"):
+        decode_depth({**packed, "depth_planes": blob[:-3]}, reference)  # cut short
+    for change in ({"coders": ["zstd"]}, {"sizes": [1]}):
+        bad = {**packed, "depth_codec": np.array(json.dumps({**info, **change}))}
+        with pytest.raises(DataError, match="malformed encoded depth"):
+            decode_depth(bad, reference)
+    bad = {**packed, "depth_codec": np.array(json.dumps({**info, "packing": "zstd"}))}
+    with pytest.raises(DataError, match="unknown depth packing"):
+        decode_depth(bad, reference)
 
 
 def test_a_run_directory_stores_touches_compactly_and_reads_them_exactly(tmp_path):
@@ -85,7 +157,7 @@ def test_a_run_directory_stores_touches_compactly_and_reads_them_exactly(tmp_pat
         assert _same_bits(recorded.cloud, perception.cloud)
         assert isinstance(recorded.to_touch(), Touch)
     files = np.load(reopened.touch_path(0))
-    assert "depth" not in files.files and "depth_code" in files.files
+    assert "depth" not in files.files and "depth_planes" in files.files
 
 
 def test_an_old_format_run_still_reads_replays_and_resumes(tmp_path):
