@@ -218,11 +218,21 @@ def encodings(depth: np.ndarray, reference: np.ndarray) -> dict[str, dict[str, o
     decoded = decode_depth(encoded, reference)
     decode_s = time.perf_counter() - start
     kind = json.loads(str(encoded["depth_codec"]))["kind"]
-    out[f"stored: {kind} field, second differences, bzip2"] = {
+    out[f"first packing: {kind} field, second differences, bzip2 member"] = {
         "bytes": len(npz_bytes(encoded, zipfile.ZIP_BZIP2)),
         "exact": bool(np.array_equal(decoded.view(np.uint32), depth.view(np.uint32))),
         "encode_s": encode_s,
         "decode_s": decode_s,
+    }
+    clock = _Clock()
+    stored = encode_depth(depth, reference, packed=True)
+    packed_s = clock.lap()[0]
+    stored_kind = json.loads(str(stored["depth_codec"]))["kind"]
+    back = decode_depth(stored, reference)
+    out[f"stored: {stored_kind} field, bzip2 per plane"] = {
+        "bytes": len(npz_bytes(stored, zipfile.ZIP_BZIP2, stored=(PLANES_KEY,))),
+        "exact": bool(np.array_equal(back.view(np.uint32), depth.view(np.uint32))),
+        "encode_s": packed_s,
     }
     planes = encoded["depth_code"].tobytes()
     start = time.perf_counter()
@@ -419,6 +429,13 @@ def main() -> None:
         "(a run with images), into benchmarks/results/storage_packings.json",
     )
     parser.add_argument(
+        "--writes",
+        type=Path,
+        metavar="RUN_DIR",
+        help="only time writing 20 touches of RUN_DIR (with images) in each format, into "
+        "benchmarks/results/storage_writes_NCPU.json",
+    )
+    parser.add_argument(
         "--cpus", type=int, help="run on this many CPUs (sched_setaffinity; default: all)"
     )
     args = parser.parse_args()
@@ -430,6 +447,9 @@ def main() -> None:
         load_before = _load()
         rows = packings(args.packings)
         _print_packings(rows, DEFAULT_OUT.with_name(name), cpus, [load_before, _load()])
+        return
+    if args.writes is not None:
+        _print_writes(args.writes, DEFAULT_OUT.with_name(f"storage_writes_{cpus}cpu.json"), cpus)
         return
     load_before = _load()
     with tempfile.TemporaryDirectory() as scratch:
@@ -469,6 +489,20 @@ def main() -> None:
         for name, row in rows.items():
             print(f"  {name:48s} {row['bytes']:9d} B  exact {row['exact']}")
     print(f"\nwrote {args.out}")
+
+
+def _print_writes(run_dir: Path, out: Path, cpus: int) -> None:
+    load_before = _load()
+    with tempfile.TemporaryDirectory() as scratch:
+        times = _write_times(run_dir, Path(scratch))
+    rows = {name: {"write_ms": 1e3 * w, "write_cpu_ms": 1e3 * c} for name, (w, c) in times.items()}
+    load = [load_before, _load()]
+    record = {"machine": platform.platform(), "cpus": cpus, "load_average_1_5_15": load}
+    out.write_text(json.dumps({**record, "writes_per_press": rows}, indent=2) + "\n")
+    print(f"{cpus} CPUs, load average before and after {load}")
+    for name, row in rows.items():
+        print(f"{name:14s} write {row['write_ms']:7.1f} ms  cpu {row['write_cpu_ms']:7.1f} ms")
+    print(f"wrote {out}")
 
 
 def _print_packings(

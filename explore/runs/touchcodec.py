@@ -48,6 +48,7 @@ STEP_MM = np.float32(0.01)  # a sensor that reports depth in 0.01 mm is stored a
 # stored as its nonzero positions and values: bzip2 spends 2.5 ms on 400 kB of zeros.
 _SPARSE = 64
 _SAMPLE = 61  # a step field is first tried on every 61st pixel: most images are refused there
+_NEGATIVE_ZEROS = 64  # a packed step field may fix up to 1 pixel in 64 to -0.0
 
 
 def encode_depth(
@@ -69,9 +70,9 @@ def encode_depth(
         planes, width = _pack(_second_differences(field))
         info = {"kind": kind, "shape": list(depth.shape), "bytes": width}
         return {CODE_KEY: planes, _INFO_KEY: np.array(json.dumps(info))}
-    kind, field32 = _field32(depth, reference)
+    kind, field32, zeros = _field32(depth, reference)
     blobs = _map(_compress_plane, list(_planes32(_second_differences32(field32))))
-    packed_info = {
+    packed_info: dict[str, Any] = {
         "kind": kind,
         "shape": list(depth.shape),
         "bytes": len(blobs),
@@ -79,6 +80,8 @@ def encode_depth(
         "coders": [coder for coder, _ in blobs],
         "sizes": [len(blob) for _, blob in blobs],
     }
+    if zeros.size:
+        packed_info["negative_zeros"] = zeros.tolist()
     return {
         PLANES_KEY: np.frombuffer(b"".join(blob for _, blob in blobs), np.uint8),
         _INFO_KEY: np.array(json.dumps(packed_info)),
@@ -95,9 +98,14 @@ def decode_depth(arrays: Mapping[str, np.ndarray], reference: np.ndarray) -> np.
         info = json.loads(str(arrays[_INFO_KEY]))
         shape, kind, width = tuple(info["shape"]), info["kind"], int(info["bytes"])
         packing = info.get("packing")
+        zeros = np.asarray(info.get("negative_zeros", []), dtype=np.int64)
         if packing == PACKING:
             residual = _unpack_planes(arrays[PLANES_KEY], info, int(np.prod(shape)))
             field = _integrate32(residual.reshape(shape))
+            if zeros.size and not (
+                zeros.ndim == 1 and 0 <= zeros.min() <= zeros.max() < field.size
+            ):
+                raise ValueError(f"negative zeros outside the image {shape}")
         elif packing is None:
             field = _integrate(_unpack(arrays[CODE_KEY], width).reshape(shape))
         else:
@@ -109,10 +117,11 @@ def decode_depth(arrays: Mapping[str, np.ndarray], reference: np.ndarray) -> np.
         raise DataError(
             f"encoded depth image {shape} does not match the reference {reference.shape}"
         )
-    if kind == "steps":
-        return _from_steps(field, reference)
-    if kind == "absolute":
-        return _from_steps(field, None)
+    if kind in ("steps", "absolute"):
+        depth = _from_steps(field, reference if kind == "steps" else None)
+        if zeros.size:
+            depth.ravel()[zeros] = np.float32(-0.0)
+        return depth
     if kind == "bits" and packing is not None:
         return (field.view(np.uint32) + reference.view(np.uint32)).view(np.float32)
     if kind == "bits":
@@ -184,45 +193,77 @@ def exact_field(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarr
     (``reference + field * STEP_MM`` in float32), ``absolute`` (``field * STEP_MM``), ``bits``
     (``field`` plus the reference's bit patterns, viewed as float32).
     """
-    kind, steps = _step_field(depth, reference)
+    kind, steps, _ = _step_field(depth, reference)
     if steps is not None:
         return kind, steps.astype(np.int64)
     return "bits", _bits(depth) - _bits(reference)
 
 
-def _field32(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray]:
-    """`exact_field` as int32 in wrapping arithmetic (a bits field is exact modulo 2**32)."""
-    kind, steps = _step_field(depth, reference)
+def _field32(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray, np.ndarray]:
+    """`exact_field` as int32 in wrapping arithmetic (a bits field is exact modulo 2**32).
+
+    A step field may leave a few pixels +0.0 where the depth is -0.0 (a quantizing sensor
+    rounds a small negative depth to -0.0): their flat indices come third, to be set after
+    decoding, rather than losing the step field to the bits (five times larger there).
+    """
+    kind, steps, zeros = _step_field(depth, reference, _NEGATIVE_ZEROS)
     if steps is not None:
-        return kind, steps.astype(np.int32)
-    return "bits", (depth.view(np.uint32) - reference.view(np.uint32)).view(np.int32)
+        return kind, steps.astype(np.int32), zeros
+    field = (depth.view(np.uint32) - reference.view(np.uint32)).view(np.int32)
+    return "bits", field, zeros
 
 
-def _step_field(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray | None]:
+def _step_field(
+    depth: np.ndarray, reference: np.ndarray, negative_zeros: int = 0
+) -> tuple[str, np.ndarray | None, np.ndarray]:
     """The 0.01 mm steps (float32 integers) that reproduce ``depth`` exactly, and their kind.
 
-    Against the reference, else absolute; ``("bits", None)`` when neither is exact. Each is
-    tried on every `_SAMPLE`-th pixel first: a pixel that is not exact there refuses the whole
-    image just as the full test would, at a fiftieth of its cost.
+    Against the reference, else absolute; ``("bits", None, ...)`` when neither is exact. Up to
+    one pixel in ``negative_zeros`` may be -0.0 where the steps give +0.0: their flat indices
+    come third (none when ``negative_zeros`` is 0). Each kind is tried on every `_SAMPLE`-th
+    pixel first: a pixel that is not exact there refuses the whole image just as the full test
+    would, at a fiftieth of its cost.
     """
     flat_depth, flat_reference = depth.ravel(), reference.ravel()
     sample = slice(None, None, _SAMPLE)
+    none = np.zeros(0, np.int64)
     for kind, base, flat_base in (
         ("steps", reference, flat_reference),
         ("absolute", None, None),
     ):
         few = flat_depth[sample]
-        if not _steps_exact(few, None if flat_base is None else flat_base[sample]):
+        few_base = None if flat_base is None else flat_base[sample]
+        if _exact_steps(few, few_base, negative_zeros) is None:
             continue
-        steps = _steps_of(depth, base)
-        if steps is not None and _same_bits(_from_steps(steps, base), depth):
-            return kind, steps
-    return "bits", None
+        found = _exact_steps(depth, base, negative_zeros)
+        if found is not None:
+            return kind, *found
+    return "bits", None, none
 
 
-def _steps_exact(depth: np.ndarray, base: np.ndarray | None) -> bool:
+def _exact_steps(
+    depth: np.ndarray, base: np.ndarray | None, negative_zeros: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The steps of ``depth`` and the flat indices of the -0.0 pixels they give as +0.0.
+
+    None if the steps are not exact otherwise, or (``negative_zeros`` 0) if any pixel is such,
+    or more than one pixel in ``negative_zeros``.
+    """
     steps = _steps_of(depth, base)
-    return steps is not None and _same_bits(_from_steps(steps, base), depth)
+    if steps is None:
+        return None
+    got, want = _from_steps(steps, base).view(np.uint32).ravel(), depth.view(np.uint32).ravel()
+    if np.array_equal(got, want):
+        return steps, np.zeros(0, np.int64)
+    if not negative_zeros:
+        return None
+    wrong = np.flatnonzero(got != want)
+    sign = np.uint32(0x80000000)
+    if wrong.size * negative_zeros > want.size or not (
+        np.all(want[wrong] == sign) and np.all(got[wrong] == 0)
+    ):
+        return None
+    return steps, wrong
 
 
 def _steps_of(depth: np.ndarray, base: np.ndarray | None) -> np.ndarray | None:

@@ -76,6 +76,23 @@ def test_the_exact_integer_field_is_chosen_by_what_is_exact():
     assert _same_bits(decode_depth(encode_depth(almost, reference, packed=True), reference), almost)
 
 
+def test_a_quantized_image_with_negative_zeros_keeps_its_step_field_when_packed():
+    rng = np.random.default_rng(5)
+    raw = rng.normal(0.5, 1.0, (50, 50)).astype(np.float32)
+    depth = np.round(raw / np.float32(0.01)) * np.float32(0.01)  # tiny negatives give -0.0
+    negative = np.signbit(depth) & (depth == 0)
+    assert 0 < negative.sum() < depth.size / 64
+    reference = np.zeros_like(depth)
+    assert touchcodec.exact_field(depth, reference)[0] == "bits"  # the first packing's kind
+    encoded = encode_depth(depth, reference, packed=True)
+    info = _info(encoded)
+    assert info["kind"] == "steps" and len(info["negative_zeros"]) == negative.sum()
+    assert _same_bits(decode_depth(encoded, reference), depth)
+    bad = {**encoded, "depth_codec": np.array(json.dumps({**info, "negative_zeros": [10**6]}))}
+    with pytest.raises(DataError, match="malformed encoded depth"):
+        decode_depth(bad, reference)
+
+
 def test_each_plane_is_its_own_stream_and_a_nearly_empty_one_is_stored_sparse():
     rng = np.random.default_rng(2)
     reference = np.full((64, 64), 20.0, np.float32)
