@@ -137,36 +137,54 @@ def runs(budget: Budget, scratch: Path) -> dict[str, dict[str, float]]:
                 f.name: f.stat().st_size for f in sorted(path.iterdir()) if f.is_file()
             },
         }
-    for name, (seconds, cpu) in _write_times(scratch / "current", scratch / "writes").items():
-        out[name]["write_s_per_press"] = seconds
-        out[name]["write_cpu_s_per_press"] = cpu
+    for name, row in _write_times(scratch / "current", scratch / "writes").items():
+        out[name]["write_s_per_press"] = row["write_s"]
+        out[name]["write_cpu_s_per_press"] = row["write_cpu_s"]
+        out[name]["write_cpu_s_per_press_min"] = row["write_cpu_s_min"]
     out["current"]["episode_wall_s"] = wall_s
     out["current"]["rrd_bytes"] = _rrd_bytes(scratch / "current", scratch / "view.rrd")
     return out
 
 
+_FORMATS = ("format-1", "first-packing", "current")
+
+
 def _write_times(
-    source_dir: Path, scratch: Path, presses: int = 20
-) -> dict[str, tuple[float, float]]:
-    """Wall and CPU seconds to write (encode, compress, sync) one touch with its images."""
+    source_dir: Path, scratch: Path, presses: int = 20, rounds: int = 1
+) -> dict[str, dict[str, float]]:
+    """Wall and CPU seconds to write (encode, compress, sync) one touch with its images.
+
+    The formats take turns press by press (a shared machine's load moves), ``rounds`` times
+    over the ``presses``; each press is timed alone, so the least CPU time is also given (the
+    press that other processes disturbed least).
+    """
     source = RunDirectory.open(source_dir)
     touches = [source.read_touch(i).to_touch() for i in range(presses)]
     perceptions = [perceive(touch) for touch in touches]
-    out = {}
-    for name, version in (
-        ("format-1", 1),
-        ("first-packing", journal.RUN_FORMAT_VERSION),
-        ("current", journal.RUN_FORMAT_VERSION),
-    ):
-        run = RunDirectory.create(scratch / name, {"seed": 0})
-        run.config["version"] = version
+    runs: dict[str, RunDirectory] = {}
+    for name in _FORMATS:
+        runs[name] = RunDirectory.create(scratch / name, {"seed": 0})
+        runs[name].config["version"] = 1 if name == "format-1" else journal.RUN_FORMAT_VERSION
         with _first_packing() if name == "first-packing" else _nothing():
-            run.write_touch(0, touches[0], perceptions[0], save_images=True)  # the reference
-            clock = _Clock()
-            for index in range(1, presses):
-                run.write_touch(index, touches[index], perceptions[index], save_images=True)
-            wall, cpu = clock.lap()
-        out[name] = (wall / (presses - 1), cpu / (presses - 1))
+            runs[name].write_touch(0, touches[0], perceptions[0], save_images=True)  # reference
+    laps: dict[str, list[tuple[float, float]]] = {name: [] for name in _FORMATS}
+    for _ in range(rounds):
+        for index in range(1, presses):
+            for name, run in runs.items():
+                with _first_packing() if name == "first-packing" else _nothing():
+                    clock = _Clock()
+                    run.write_touch(index, touches[index], perceptions[index], save_images=True)
+                    laps[name].append(clock.lap())
+    out = {}
+    for name, times in laps.items():
+        wall, cpu = np.array(times).T
+        out[name] = {
+            "write_s": float(wall.mean()),
+            "write_cpu_s": float(cpu.mean()),
+            "write_cpu_s_min": float(cpu.min()),
+            "write_cpu_s_median": float(np.median(cpu)),
+            "write_s_min": float(wall.min()),
+        }
     return out
 
 
@@ -494,14 +512,21 @@ def main() -> None:
 def _print_writes(run_dir: Path, out: Path, cpus: int) -> None:
     load_before = _load()
     with tempfile.TemporaryDirectory() as scratch:
-        times = _write_times(run_dir, Path(scratch))
-    rows = {name: {"write_ms": 1e3 * w, "write_cpu_ms": 1e3 * c} for name, (w, c) in times.items()}
+        times = _write_times(run_dir, Path(scratch), rounds=3)
+    rows = {
+        name: {k.replace("_s", "_ms"): 1e3 * v for k, v in row.items()}
+        for name, row in times.items()
+    }
     load = [load_before, _load()]
     record = {"machine": platform.platform(), "cpus": cpus, "load_average_1_5_15": load}
     out.write_text(json.dumps({**record, "writes_per_press": rows}, indent=2) + "\n")
     print(f"{cpus} CPUs, load average before and after {load}")
     for name, row in rows.items():
-        print(f"{name:14s} write {row['write_ms']:7.1f} ms  cpu {row['write_cpu_ms']:7.1f} ms")
+        print(
+            f"{name:14s} write {row['write_ms']:7.1f} ms (least {row['write_ms_min']:6.1f}), "
+            f"cpu {row['write_cpu_ms']:7.1f} ms (least {row['write_cpu_ms_min']:6.1f}, "
+            f"median {row['write_cpu_ms_median']:6.1f})"
+        )
     print(f"wrote {out}")
 
 

@@ -683,10 +683,10 @@ def _holds_image(keys: Container[str]) -> bool:
 def _touch_compression(compact: bool, images: bool) -> tuple[int, int | None]:
     """The zip method and level of a touch file.
 
-    bzip2 packs a touch with images 4.5 times against deflate's 3.6, at a cost the rig's press
-    cycle hides. Without images the point cloud is the file, and deflate's fastest level writes
-    it in 0.5 ms against bzip2's 1.9 ms (a sweep's every press) for 40 % more bytes. Format 1
-    keeps the deflate it always wrote.
+    bzip2 packs a touch with images 4.6 times against deflate's 3.6 (its depth planes come
+    packed already, each its own bzip2 stream, and are stored). Without images the point cloud
+    is the file, and deflate's fastest level writes it in 0.5 ms against bzip2's 1.9 ms (a
+    sweep's every press) for 40 % more bytes. Format 1 keeps the deflate it always wrote.
     """
     if not compact:
         return zipfile.ZIP_DEFLATED, None

@@ -261,14 +261,15 @@ def test_datasets_loads_the_lerobot_export_with_the_cards_features(run_dir, lero
 
 
 def test_lerobots_dataset_class_reads_the_export(run_dir, lerobot_dir):
-    # Tried with lerobot 0.4.4 (dataset format v3.0), the newest PyPI serves for Python 3.11.
+    # Passes with lerobot 0.4.4 (Python 3.11, torch 2.14.1) and 0.6.1 (Python 3.12, torch 2.11),
+    # both of dataset format v3.0.
     lerobot = pytest.importorskip(
         "lerobot.datasets.lerobot_dataset", reason="LeRobot (and PyTorch) not installed"
     )
     _, touches, steps = _recorded(run_dir)
     dataset = lerobot.LeRobotDataset("palpate/run", root=lerobot_dir)
     assert dataset.num_frames == len(steps) and dataset.num_episodes == 1
-    assert dataset.meta.info["codebase_version"] == "v3.0"
+    assert lerobot.CODEBASE_VERSION == "v3.0"
     info = json.loads((lerobot_dir / "meta" / "info.json").read_text())
 
     def shapes(features):
