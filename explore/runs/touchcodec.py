@@ -110,7 +110,7 @@ def decode_depth(arrays: Mapping[str, np.ndarray], reference: np.ndarray) -> np.
             field = _integrate(_unpack(arrays[CODE_KEY], width).reshape(shape))
         else:
             raise DataError(f"unknown depth packing {packing!r}")
-    except (KeyError, ValueError, TypeError, OSError, EOFError) as error:
+    except (KeyError, ValueError, TypeError, IndexError, OSError, EOFError) as error:
         raise DataError(f"malformed encoded depth image ({error!r})") from None
     reference = np.ascontiguousarray(reference, dtype=np.float32)
     if reference.shape != shape:

@@ -4,6 +4,7 @@ directories of the first format, and touch files of the first packing, still rea
 Also tests `explore.runs.results` (no test file of its own).
 """
 
+import bz2
 import json
 import shutil
 from pathlib import Path
@@ -104,6 +105,17 @@ def test_each_plane_is_its_own_stream_and_a_nearly_empty_one_is_stored_sparse():
     assert info["coders"][0] == "bzip2" and info["coders"][-1] == "bzip2-sparse"
     assert sum(info["sizes"]) == encoded["depth_planes"].size
     assert _same_bits(decode_depth(encoded, reference), depth)
+    # A sparse plane whose positions fall outside the image is a damaged file, not a crash.
+    dense = sum(info["sizes"][:-1])
+    raw = bz2.decompress(encoded["depth_planes"][dense:].tobytes())
+    count = len(raw) // 5
+    far = bz2.compress(np.full(count, 10**6, "<u4").tobytes() + raw[4 * count :])
+    damaged = {
+        "depth_planes": np.frombuffer(encoded["depth_planes"][:dense].tobytes() + far, np.uint8),
+        "depth_codec": np.array(json.dumps({**info, "sizes": [*info["sizes"][:-1], len(far)]})),
+    }
+    with pytest.raises(DataError, match="malformed encoded depth"):
+        decode_depth(damaged, reference)
     flat = np.zeros_like(reference)
     assert _same_bits(decode_depth(encode_depth(flat, flat, packed=True), flat), flat)
 
