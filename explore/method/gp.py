@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import linalg, optimize
@@ -84,6 +84,8 @@ class Posterior:
         log_marginal_likelihood: Laplace approximation of log p(y | X, theta).
         iterations: Newton iterations taken.
         converged: Whether Newton met the tolerance within the iteration limit.
+        chol_inverse: ``(n, n)`` ``chol``'s inverse (lower triangular, Fortran order) when the
+            marginal likelihood's gradient computed it; None otherwise.
     """
 
     theta: tuple[float, float]
@@ -96,6 +98,7 @@ class Posterior:
     iterations: int
     converged: bool
     mean: float = 0.0
+    chol_inverse: np.ndarray | None = None
 
 
 class LaplaceGPC:
@@ -162,6 +165,7 @@ class LaplaceGPC:
         self._sq = np.zeros((0, 0))
         self._posterior: Posterior | None = None
         self._last_a: np.ndarray | None = None
+        self._last_eval: Posterior | None = None
 
     # ------------------------------------------------------------------ state
 
@@ -247,10 +251,19 @@ class LaplaceGPC:
             self._posterior, self._last_a = None, None
             return self
         self._last_a = start
+        self._last_eval = None
         if self.optimize and self._refits % self.refit_every == 0:
             self._theta = self._fit_theta()
         self._refits += 1
-        self._posterior = self._laplace(self._theta)
+        last = self._last_eval
+        # L-BFGS-B's last evaluation is at the theta it returns: its mode is the posterior there
+        # (a fresh Newton solve from that mode would take one more factorization to move f by
+        # less than newton_tol).
+        if last is not None and last.theta == self._theta:
+            self._posterior = last
+        else:
+            self._posterior = self._laplace(self._theta)
+        self._last_eval = None
         return self
 
     def _fit_theta(self) -> tuple[float, float]:
@@ -326,17 +339,14 @@ class LaplaceGPC:
         sq = _sqdist(A, B)
         return amplitude**2 * np.exp(sq * (-0.5 / length**2))
 
-    def _train_kernel(self, theta: tuple[float, float]) -> np.ndarray:
-        """The training kernel matrix K (without nu) at ``theta``."""
+    def _kernel_f(self, theta: tuple[float, float]) -> np.ndarray:
+        """The training kernel K_f = K + nu I at ``theta``, built in one buffer."""
         length, amplitude = theta
-        return amplitude**2 * np.exp(self._sq * (-0.5 / length**2))
-
-    def _kernel_f(self, theta: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-        """The training kernel K at ``theta`` and K_f = K + nu I."""
-        K_rbf = self._train_kernel(theta)
-        K = K_rbf.copy()
+        K = np.multiply(self._sq, -0.5 / length**2)
+        np.exp(K, out=K)
+        K *= amplitude**2
         K.flat[:: K.shape[0] + 1] += self.nu
-        return K_rbf, K
+        return K
 
     def _laplace(
         self, theta: tuple[float, float], remember: bool = True, K: np.ndarray | None = None
@@ -349,7 +359,7 @@ class LaplaceGPC:
         ``K`` is K_f at ``theta`` when the caller has it already.
         """
         if K is None:
-            K = self._kernel_f(theta)[1]
+            K = self._kernel_f(theta)
         y, m = self._y, self.prior_mean(theta)
         a = self._last_a if self._last_a is not None else np.zeros(y.size)
         f = K @ a
@@ -383,38 +393,61 @@ class LaplaceGPC:
         return Posterior(theta, f, a, sqrt_w, chol, residual, lml, iterations, converged, m)
 
     def _lml_and_gradient(self, theta: tuple[float, float]) -> tuple[float, np.ndarray]:
-        """Log marginal likelihood and its gradient in log theta (R&W Algorithm 5.1)."""
-        K_rbf, K = self._kernel_f(theta)  # once: the mode and the gradient share it
+        """Log marginal likelihood and its gradient in log theta (R&W Algorithm 5.1).
+
+        Every term is written with B^-1 (one potri on the mode's factor) rather than with
+        R = W^1/2 B^-1 W^1/2 and the product K R, which cost two n^3 matrix products more:
+        with S = W^1/2, S K_f S = B - I gives ``(K^-1 + W)^-1 = S^-1 (I - B^-1) S^-1`` and
+        ``tr(R K_f) = n - tr(B^-1)``, and the rest are matrix-vector products.
+        """
+        K = self._kernel_f(theta)  # once: the mode and the gradient share it
         post = self._laplace(theta, K=K)
+        inverse = _tri_inverse(post.chol)  # L^-1, kept: the predictions at this theta need it
+        post = replace(post, chol_inverse=inverse)
+        self._last_eval = post
         length, _ = theta
+        n, nu = self._y.size, self.nu
         sqrt_w = post.sqrt_w
-        R = _cho_inverse(post.chol)  # then W^1/2 B^-1 W^1/2, scaled in place
-        R *= sqrt_w[:, None]
-        R *= sqrt_w[None, :]
-        KR = K @ R
+        w = sqrt_w * sqrt_w
+        lower = _lauum(inverse)  # B^-1 = L^-T L^-1 on and below the diagonal, 0 above
+        diagonal = lower.diagonal()
         pi = _sigma(post.f_hat, post.mean)
-        # d log q / d f_hat = -1/2 diag((K^-1 + W)^-1) dW/df, with (K^-1 + W)^-1 = K - K R K.
-        # R&W print eq. 5.23 with the third derivative of log p in place of
-        # dW/df = -(that derivative), which flips the sign.
-        dw_df = pi * (1.0 - pi) * (1.0 - 2.0 * pi)
-        s2 = -0.5 * (np.diag(K) - np.einsum("ij,ij->i", KR, K)) * dw_df
         dlogp = self._y - pi
-        derivatives = (
-            K_rbf * (self._sq / length**2),  # d K / d log length
-            2.0 * K_rbf,  # d K / d log amplitude
+        # d log q / d f_hat = -1/2 diag((K^-1 + W)^-1) dW/df with dW/df = W (1 - 2 pi): the W of
+        # the inverse cancels, so a W that underflows divides nothing. R&W print eq. 5.23 with
+        # the third derivative of log p in place of dW/df = -(that derivative), which flips the
+        # sign.
+        s2 = -0.5 * (1.0 - diagonal) * (1.0 - 2.0 * pi)
+        a = post.a
+        # d K / d log length = (K_f o D) / length^2, D the squared distances: 0 on the diagonal,
+        # where nu is, so K_f serves.
+        G = K * self._sq
+        g_a, g_dlogp = (G @ np.column_stack([a, dlogp])).T
+        # tr(R G) = sum_ij s_i s_j B^-1_ij G_ij: G's diagonal is 0 and B^-1 is held on one side
+        # of it, so the sum is twice that side's (C order: the transpose holds it above).
+        G *= lower.T
+        trace_length = 2.0 * float(sqrt_w @ (G @ sqrt_w))
+        # d K / d log amplitude = 2 (K_f - nu I): tr(R K_f) = n - tr(B^-1), a' K_f a = a' f.
+        trace_amplitude = 2.0 * (n - float(np.sum(diagonal)) - nu * float(w @ diagonal))
+        quad_amplitude = 2.0 * (float(a @ post.f_hat) - nu * float(a @ a))
+        inv_l2 = 1.0 / length**2
+        columns = [g_dlogp * inv_l2, 2.0 * (K @ dlogp - nu * dlogp)]  # d K_j / d log theta_j dlogp
+        if self._logit_q is not None:
+            columns.append(K @ w)
+        b = np.column_stack(columns)
+        # s3 = b - K R b, R b = S B^-1 S b from B^-1's lower triangle (symm).
+        r_b = sqrt_w[:, None] * blas.dsymm(1.0, lower, sqrt_w[:, None] * b, lower=1)
+        s3 = b - K @ r_b
+        grad = np.array(
+            [
+                0.5 * (float(a @ g_a) - trace_length) * inv_l2 + float(s2 @ s3[:, 0]),
+                0.5 * (quad_amplitude - trace_amplitude) + float(s2 @ s3[:, 1]),
+            ]
         )
-        grad = np.empty(2)
-        for j, dK in enumerate(derivatives):
-            s1 = 0.5 * float(post.a @ dK @ post.a) - 0.5 * float(np.einsum("ij,ij->", R, dK))
-            b = dK @ dlogp
-            s3 = b - KR @ b
-            grad[j] = s1 + float(s2 @ s3)
         if self._logit_q is not None:
             # The mean moves with the amplitude: add dZ/dm dm/dlog(amplitude). At the mode
             # df/dm = -(K^-1 + W)^-1 W 1, so dZ/dm = 1'(y - pi) + s2'(1 - (I - K R) K W 1).
-            w = post.sqrt_w**2
-            kw1 = K @ w
-            dz_dm = float(np.sum(dlogp)) + float(s2 @ (1.0 - (kw1 - KR @ kw1)))
+            dz_dm = float(np.sum(dlogp)) + float(s2 @ (1.0 - s3[:, 2]))
             amp2 = theta[1] ** 2
             dm_dlog_amplitude = (
                 self._logit_q * (math.pi / 8.0) * amp2 / math.sqrt(1.0 + (math.pi / 8.0) * amp2)
@@ -440,9 +473,9 @@ class LaplaceGPC:
         """Predictive latent mean and variance over a grid, each ``(ny, nx)``.
 
         Same values as `latent` on ``grid.points()``, faster and in little memory: the kernel
-        separates along x and y, so the mean is one ``(ny, n) @ (n, nx)`` product and each grid
-        row's variance is one triangular product with the row's y factors folded into
-        ``L^-1 W^1/2``; no ``n x m`` kernel block is ever formed.
+        separates along x and y, so the mean is one ``(ny, n) @ (n, nx)`` product and the
+        variance of a block of grid rows one triangular product ``L^-1 (W^1/2 k)`` whose right
+        side is built from the x and y factors; no block larger than ``chunk_bytes`` is formed.
         """
         length, amplitude = self._theta
         if self._posterior is None:
@@ -454,14 +487,20 @@ class LaplaceGPC:
         mean = amp2 * ((ey * post.residual[:, None]).T @ ex)
         if post.mean:
             mean += post.mean
-        # v(x, y) = amp2 L^-1 W^1/2 (ex(x) * ey(y)); lower-triangular, so trmm does half the work.
-        half = linalg.solve_triangular(post.chol, np.diag(post.sqrt_w), lower=True)
-        ex_t = ex.T  # Fortran-ordered views: BLAS takes them without copies
+        # v(x, y) = amp2 L^-1 (W^1/2 ex(x) ey(y)): one lower-triangular product (trmm, half a
+        # GEMM's work) per block of grid rows, L^-1 from the posterior (the gradient's potri has
+        # it) or one trtri here.
+        inverse = post.chol_inverse if post.chol_inverse is not None else _tri_inverse(post.chol)
+        folded_y = ey * post.sqrt_w[:, None]
+        ny, nx = grid.shape
+        rows = max(1, self._chunk_size() // nx)
         var = np.empty(grid.shape)
-        for iy in range(grid.shape[0]):
-            folded_t = (half * ey[None, :, iy]).T
-            v_t = blas.dtrmm(amp2, folded_t, ex_t, side=1, lower=0)
-            var[iy] = amp2 - np.einsum("ij,ij->i", v_t, v_t)
+        for start in range(0, ny, rows):
+            block = slice(start, min(ny, start + rows))
+            # (n, rows * nx) in C order, whose transpose is the Fortran array BLAS takes.
+            right = (folded_y[:, block, None] * ex[:, None, :]).reshape(self.n, -1)
+            v_t = blas.dtrmm(amp2, inverse, right.T, side=1, lower=1, trans_a=1, overwrite_b=1)
+            var[block] = (amp2 - np.einsum("ij,ij->i", v_t, v_t)).reshape(-1, nx)
         return mean, np.maximum(var, 0.0)
 
     def _latent_block(self, k_star: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -539,27 +578,37 @@ def _backtrack(
     return a_step, f_step, new_objective, t == 1.0
 
 
-def _cho_inverse(chol: np.ndarray) -> np.ndarray:
-    """Inverse of ``chol @ chol.T`` from its lower Cholesky factor (LAPACK potri).
+def _tri_inverse(chol: np.ndarray) -> np.ndarray:
+    """Inverse of a lower Cholesky factor (LAPACK trtri), lower triangular, 0 above.
 
     ``chol``'s upper triangle must be zero, as `_chol_b` leaves it.
     """
-    inverse, info = lapack.dpotri(chol, lower=1)
+    inverse, info = lapack.dtrtri(chol, lower=1)
     if info != 0:
-        raise DataError(f"singular matrix in the marginal-likelihood gradient (potri info {info})")
-    # potri fills the lower triangle and keeps chol's upper one, which potrf's clean left +0.0:
-    # adding the transpose mirrors the lower triangle (x + 0.0 off the diagonal, the same sums
-    # as np.tril(inverse) + np.tril(inverse, -1).T, without the two masks).
-    diagonal = inverse.diagonal() + 0.0
-    full = np.add(inverse, inverse.T, order="C")  # C order, as the GEMMs that use it expect
-    full.flat[:: full.shape[0] + 1] = diagonal
-    return full
+        raise DataError(f"singular Cholesky factor (trtri info {info})")
+    return inverse
+
+
+def _lauum(inverse: np.ndarray) -> np.ndarray:
+    """``inverse.T @ inverse`` for a lower-triangular ``inverse`` (LAPACK lauum), lower half.
+
+    With ``inverse = L^-1`` that is ``(L L^T)^-1``, as potri computes it (trtri then lauum):
+    Fortran order, on and below the diagonal, 0 above.
+    """
+    product, info = lapack.dlauum(inverse, lower=1)
+    if info != 0:
+        raise DataError(f"bad argument {-info} to lauum")
+    return product
 
 
 def _chol_b(K: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of ``B = I + W^1/2 K W^1/2`` for a symmetric ``K``."""
     # (s_i K_ij) s_j with s = sqrt_w, in Fortran order: potrf then factors it in place, no copy.
-    B = np.multiply(sqrt_w[:, None], K, order="F")
-    B *= sqrt_w[None, :]
+    # K is symmetric, so the transpose of (K_ij s_j) s_i in C order is that matrix, built with
+    # the same products and read in memory order (writing C into Fortran order costs as much).
+    B = np.multiply(K, sqrt_w[None, :])
+    B *= sqrt_w[:, None]
+    B = B.T
     B.flat[:: B.shape[0] + 1] += 1.0
     # LAPACK's potrf as scipy.linalg.cholesky calls it (the same factor), without the wrapper's
     # checks, which cost as much as the factorization at the sizes of an episode.

@@ -383,18 +383,33 @@ def test_a_staged_refit_fits_theta_every_k_refits_only():
 def test_factor_and_inverse_are_scipys_bit_for_bit():
     from scipy import linalg
 
-    from palpate.explore.method.gp import _cho_inverse, _chol_b
+    from palpate.explore.method.gp import _chol_b, _lauum, _tri_inverse
 
     X, y = _data(n=30)
     gp = LaplaceGPC(THETA, optimize=False).fit(X, y)
-    K = gp._kernel_f(THETA)[1]
+    K = gp._kernel_f(THETA)
     sqrt_w = gp.posterior.sqrt_w
     B = sqrt_w[:, None] * K * sqrt_w[None, :] + np.eye(len(y))
     chol = _chol_b(K, sqrt_w)
     assert np.array_equal(chol, linalg.cholesky(B, lower=True))
-    inverse = _cho_inverse(chol)
-    # The mirror of potri's lower triangle, as the two masks built it, and B's inverse.
-    lower = linalg.lapack.dpotri(chol, lower=1)[0]
-    assert np.array_equal(inverse, np.tril(lower) + np.tril(lower, -1).T)
-    assert np.array_equal(inverse, inverse.T) and inverse.flags.c_contiguous
-    np.testing.assert_allclose(inverse, np.linalg.inv(B), rtol=1e-9, atol=1e-12)
+    # trtri then lauum is potri: B's inverse below the diagonal, zeros above.
+    inverse = _tri_inverse(chol)
+    np.testing.assert_allclose(inverse, linalg.inv(chol), rtol=1e-10, atol=1e-12)
+    lower = _lauum(inverse)
+    assert np.array_equal(lower, linalg.lapack.dpotri(chol, lower=1)[0])
+    assert np.array_equal(np.triu(lower, 1), np.zeros_like(lower))
+    full = np.tril(lower) + np.tril(lower, -1).T
+    np.testing.assert_allclose(full, np.linalg.inv(B), rtol=1e-9, atol=1e-12)
+
+
+def test_a_fitted_posterior_keeps_the_factor_inverse_of_its_last_evaluation():
+    X, y = _data(n=30)
+    fitted = LaplaceGPC(THETA).fit(X, y)
+    post = fitted.posterior
+    assert post.theta == fitted.theta and post.chol_inverse is not None
+    np.testing.assert_allclose(post.chol_inverse @ post.chol, np.eye(30), atol=1e-10)
+    # The same posterior as a fresh Newton solve at the fitted theta, to Newton's tolerance.
+    fresh = LaplaceGPC(fitted.theta, optimize=False).fit(X, y).posterior
+    np.testing.assert_allclose(post.f_hat, fresh.f_hat, atol=1e-8)
+    assert post.log_marginal_likelihood == pytest.approx(fresh.log_marginal_likelihood, abs=1e-9)
+    assert fresh.chol_inverse is None
