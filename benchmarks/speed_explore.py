@@ -3,7 +3,10 @@
 Compares against the composition a user would write with scikit-learn's GPC and a Python loop
 over scipy.stats.qmc.discrepancy, measured in the same run. Writes benchmarks/results/.
 
-    python benchmarks/speed_explore.py [--repeats 15]
+    python benchmarks/speed_explore.py [--repeats 15] [--clock cpu] [--sizes 50,150,450,1000]
+
+``--clock cpu`` times with the process's CPU time (time.process_time) instead of the wall clock,
+which other processes on a shared machine inflate less.
 """
 
 from __future__ import annotations
@@ -50,6 +53,10 @@ def truth(grid: Grid) -> GroundTruth:
     return GroundTruth(grid, beads, beads, np.where(beads, 4.2, 0.0))
 
 
+# The clock every timing reads; main sets it from --clock.
+clock = time.perf_counter
+
+
 def median_ms(samples: list[float]) -> float:
     return 1000.0 * statistics.median(samples)
 
@@ -75,13 +82,13 @@ def planning_step(n: int, repeats: int, rng: np.random.Generator, **gp: object) 
         model._refits = 0  # the cycle starts with the refit that fits theta
         spent_fit = spent_choose = 0.0
         for k in range(every, 0, -1):
-            start = time.perf_counter()
+            start = clock()
             model.add(X[len(X) - k : len(X) - k + 1], y[len(X) - k : len(X) - k + 1])
-            middle = time.perf_counter()
+            middle = clock()
             state = PlanningState(WORKSPACE, Phase.EXPLORATION, n, 0, presses, model, candidates)
             policy.choose(state)
             spent_fit += middle - start
-            spent_choose += time.perf_counter() - middle
+            spent_choose += clock() - middle
         fit.append(spent_fit / every)
         choose.append(spent_choose / every)
     total = [a + b for a, b in zip(fit, choose, strict=True)]
@@ -100,10 +107,10 @@ def metrics_step(n: int, repeats: int, rng: np.random.Generator) -> float:
     height = np.zeros(grid.shape, dtype=np.float32)
     samples = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         mean, var = gp.latent_grid(grid)
         evaluate_maps(probit_average(mean, var), var, height, gt)
-        samples.append(time.perf_counter() - start)
+        samples.append(clock() - start)
     return median_ms(samples)
 
 
@@ -121,14 +128,14 @@ def baseline_step(n: int, repeats: int, rng: np.random.Generator) -> float:
     )
     samples = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             model = GaussianProcessClassifier(kernel=kernel).fit(X, y)
         model.predict_proba(candidates)
         for c in unit:
             qmc.discrepancy(np.vstack([presses, c[None]]), method="CD")
-        samples.append(time.perf_counter() - start)
+        samples.append(clock() - start)
     return median_ms(samples)
 
 
@@ -136,6 +143,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--baseline-repeats", type=int, default=3)
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall")
+    parser.add_argument("--sizes", default="50,150,450,1000", help="training-set sizes, n")
+    parser.add_argument("--out", type=Path, default=RESULTS / "speed_explore.json")
     parser.add_argument(
         "--blas-threads",
         type=int,
@@ -143,6 +153,8 @@ def main() -> None:
         help="BLAS threads for both sides (1, as palpate's CLI and sweep workers use)",
     )
     args = parser.parse_args()
+    global clock
+    clock = time.process_time if args.clock == "cpu" else time.perf_counter
     with threadpool_limits(limits=args.blas_threads, user_api="blas"):
         run(args)
 
@@ -150,8 +162,8 @@ def main() -> None:
 def run(args: argparse.Namespace) -> None:
     rng = np.random.default_rng(0)
     rows = {}
-    print(f"BLAS threads: {args.blas_threads}")
-    for n in (50, 150, 450, 1000):
+    print(f"BLAS threads: {args.blas_threads}; clock: {args.clock}; load {os.getloadavg()}")
+    for n in (int(size) for size in args.sizes.split(",")):
         repeats = args.repeats if n < 1000 else max(3, args.repeats // 5)
         row = planning_step(n, repeats, rng)
         row["metrics_ms"] = metrics_step(n, max(3, repeats // 3), rng)
@@ -176,15 +188,17 @@ def run(args: argparse.Namespace) -> None:
         )
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory {peak_mb:.0f} MB")
-    RESULTS.mkdir(exist_ok=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
         "blas_threads": args.blas_threads,
+        "clock": args.clock,
+        "load_average": os.getloadavg(),
         "rows": rows,
         "peak_rss_mb": peak_mb,
         "targets": {"step_150_ms": 10, "step_450_ms": 60, "speedup_at_least": 10},
     }
-    (RESULTS / "speed_explore.json").write_text(json.dumps(report, indent=2) + "\n")
+    args.out.write_text(json.dumps(report, indent=2) + "\n")
 
 
 if __name__ == "__main__":
