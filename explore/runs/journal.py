@@ -74,12 +74,14 @@ log = logging.getLogger(__name__)
 ASKED_KEY = "asked_mm"
 
 RUN_FORMAT = "palpate-run"
-RUN_FORMAT_VERSION = 2
+RUN_FORMAT_VERSION = 3
 # Version 1 stored each depth image and point cloud as float32 arrays; version 2 stores them
-# losslessly encoded (`touchcodec`), about 4x smaller. Both read; a resumed run keeps its version.
-# A version 2 touch file written before the planes were packed one by one (``depth_code``, not
-# ``depth_planes``) reads as it is; an older palpate sees a newer file's image as absent.
-READABLE_VERSIONS = (1, 2)
+# losslessly encoded (`touchcodec`), about 4x smaller, the byte planes as one bzip2 member
+# (``depth_code``); version 3 packs each plane as its own bzip2 stream (``depth_planes``).
+# A new version, not a new member in version 2: a palpate that reads only versions 1-2 refuses a
+# version 3 run in one line rather than seeing its touches as imageless. All three read; a
+# resumed run keeps writing its own version, so one directory never mixes packings.
+READABLE_VERSIONS = (1, 2, 3)
 _TOUCH_NAME = re.compile(r"^(\d{5})\.npz$")
 
 
@@ -158,6 +160,7 @@ class RunDirectory:
         self._reference: np.ndarray | None = None
         self._valid: np.ndarray | None = None
         self._digests: dict[int, str] = {}  # of the touch files this object wrote, by press
+        self._planes: bool | None = None  # a version 2 run's packing (see `_packs_planes`)
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -251,7 +254,8 @@ class RunDirectory:
         self, index: int, touch: Touch, perception: Perception, save_images: bool
     ) -> None:
         """Record press ``index`` (synced to disk before returning)."""
-        compact = self.config.get("version", RUN_FORMAT_VERSION) >= 2
+        version = self.config.get("version", RUN_FORMAT_VERSION)
+        compact, packed = version >= 2, version >= 3 or self._packs_planes(index)
         arrays: dict[str, np.ndarray] = {
             "position": np.array([touch.x, touch.y]),
             "geometry": np.array([touch.mm_per_px, touch.rotation_deg, touch.press_depth_mm]),
@@ -264,7 +268,7 @@ class RunDirectory:
             arrays["cloud"] = perception.cloud
         if save_images:
             if compact:
-                arrays.update(encode_depth(touch.depth, touch.reference, packed=True))
+                arrays.update(encode_depth(touch.depth, touch.reference, packed=packed))
             else:
                 arrays["depth"] = touch.depth
             reference, valid = self._run_images(touch)
@@ -272,9 +276,26 @@ class RunDirectory:
                 arrays["reference"] = touch.reference
             if not np.array_equal(touch.valid, valid):
                 arrays["valid"] = touch.valid
-        data = npz_bytes(arrays, *_touch_compression(compact, save_images), stored=(PLANES_KEY,))
+        stored = (PLANES_KEY,) if packed else ()
+        data = npz_bytes(arrays, *_touch_compression(compact, save_images), stored=stored)
         fsync_write(self.touch_path(index), data)
         self._digests[index] = _digest(data)  # its step record carries it: no read back
+
+    def _packs_planes(self, index: int) -> bool:
+        """Whether a version 2 run's first press packs its planes one by one (as format 3 does).
+
+        Such runs were written for a while before format 3 existed; a resume keeps their
+        packing, so that the directory stays of one packing.
+        """
+        if self.config.get("version") != 2 or index == 0:
+            return False
+        if self._planes is None:
+            try:
+                with zipfile.ZipFile(self.touch_path(0)) as archive:
+                    self._planes = f"{PLANES_KEY}.npy" in archive.namelist()
+            except (OSError, zipfile.BadZipFile):
+                return False  # no readable first press: the version's own packing
+        return self._planes
 
     def _run_images(self, touch: Touch) -> tuple[np.ndarray, np.ndarray]:
         """The run's reference image and valid mask; the first press with images writes them."""
@@ -683,8 +704,9 @@ def _holds_image(keys: Container[str]) -> bool:
 def _touch_compression(compact: bool, images: bool) -> tuple[int, int | None]:
     """The zip method and level of a touch file.
 
-    bzip2 packs a touch with images 4.6 times against deflate's 3.6 (its depth planes come
-    packed already, each its own bzip2 stream, and are stored). Without images the point cloud
+    bzip2 packs a touch with images 4.6 times against deflate's 3.6 (in format 3 its depth
+    planes come packed already, each its own bzip2 stream, and are stored; format 2's one
+    planes member is packed by the member's bzip2). Without images the point cloud
     is the file, and deflate's fastest level writes it in 0.5 ms against bzip2's 1.9 ms (a
     sweep's every press) for 40 % more bytes. Format 1 keeps the deflate it always wrote.
     """

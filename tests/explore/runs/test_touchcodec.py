@@ -7,6 +7,7 @@ Also tests `explore.runs.results` (no test file of its own).
 import bz2
 import json
 import shutil
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -187,6 +188,59 @@ def test_a_run_directory_stores_touches_compactly_and_reads_them_exactly(tmp_pat
         assert isinstance(recorded.to_touch(), Touch)
     files = np.load(reopened.touch_path(0))
     assert "depth" not in files.files and "depth_planes" in files.files
+    assert reopened.config["version"] == 3  # the planes packed one by one are format 3
+
+
+def _members(path):
+    return set(np.load(path).files)
+
+
+def test_a_resumed_version_2_run_keeps_writing_its_own_packing_bit_for_bit(tmp_path):
+    # An older palpate reads version 2 only as one planes member; new touches there keep it.
+    copy = tmp_path / "v2"
+    shutil.copytree(FIRST_PACKING, copy)
+    run = RunDirectory.open(copy)
+    assert run.config["version"] == 2
+    rig = DiscRig(cluster_centres(), noise_mm=0.2)
+    written = {}
+    for index, (x, y) in enumerate([(200.0, 80.0), (60.0, 70.0)], start=run.touch_count()):
+        touch = rig.press(x, y)
+        written[index] = (touch, perceive(touch))
+        run.write_touch(index, touch, written[index][1], save_images=True)
+    reopened = RunDirectory.open(copy)
+    assert reopened.config["version"] == 2 and reopened.touch_count() == 5
+    for index, (touch, perception) in written.items():
+        members = _members(reopened.touch_path(index))
+        assert "depth_code" in members and "depth_planes" not in members
+        assert "packing" not in json.loads(str(np.load(reopened.touch_path(index))["depth_codec"]))
+        recorded = reopened.read_touch(index)
+        assert _same_bits(recorded.depth, touch.depth)
+        assert _same_bits(recorded.cloud, perception.cloud)
+    with zipfile.ZipFile(reopened.touch_path(3)) as archive:  # the member's bzip2 packs it
+        assert archive.getinfo("depth_code.npy").compress_type == zipfile.ZIP_BZIP2
+
+
+def test_a_version_2_run_whose_planes_are_packed_one_by_one_keeps_that_packing(tmp_path):
+    # Written by palpate between the packed planes and format 3: one packing per directory.
+    rig = DiscRig(cluster_centres(), noise_mm=0.2)
+    run = RunDirectory.create(tmp_path / "run", {"seed": 0})
+    first = rig.press(30.0, 20.0)
+    run.write_touch(0, first, perceive(first), save_images=True)
+    config = json.loads((tmp_path / "run" / "run.json").read_text())
+    (tmp_path / "run" / "run.json").write_text(json.dumps({**config, "version": 2}))
+    again = RunDirectory.open(tmp_path / "run")
+    second = rig.press(150.0, 45.0)
+    again.write_touch(1, second, perceive(second), save_images=True)
+    assert "depth_planes" in _members(again.touch_path(1))
+    assert _same_bits(RunDirectory.open(tmp_path / "run").read_touch(1).depth, second.depth)
+
+
+def test_a_run_of_a_format_this_palpate_does_not_know_is_refused_in_one_line(tmp_path):
+    run = RunDirectory.create(tmp_path / "run", {"seed": 0})
+    config = json.loads((run.path / "run.json").read_text())
+    (run.path / "run.json").write_text(json.dumps({**config, "version": 4}))
+    with pytest.raises(DataError, match=r"format version 4; this palpate reads versions 1, 2, 3$"):
+        RunDirectory.open(run.path)
 
 
 def test_an_old_format_run_still_reads_replays_and_resumes(tmp_path):
