@@ -56,7 +56,7 @@ BEAD_PRESS = (150.3, 45.1)  # over a cluster of c01: the largest point cloud
 def _first_packing() -> Iterator[None]:
     """Touch files written in the first packing (the planes as one array, one bzip2 member).
 
-    What every version 2 run written before the planes were packed one by one holds.
+    What every version 2 run holds (a format 3 directory packs each plane on its own).
     """
     with mock.patch.object(journal, "encode_depth", lambda d, r, packed=False: encode_depth(d, r)):
         yield
@@ -164,7 +164,9 @@ def _write_times(
     runs: dict[str, RunDirectory] = {}
     for name in _FORMATS:
         runs[name] = RunDirectory.create(scratch / name, {"seed": 0})
-        runs[name].config["version"] = 1 if name == "format-1" else journal.RUN_FORMAT_VERSION
+        runs[name].config["version"] = {"format-1": 1, "first-packing": 2}.get(
+            name, journal.RUN_FORMAT_VERSION
+        )
         with _first_packing() if name == "first-packing" else _nothing():
             runs[name].write_touch(0, touches[0], perceptions[0], save_images=True)  # reference
     laps: dict[str, list[tuple[float, float]]] = {name: [] for name in _FORMATS}

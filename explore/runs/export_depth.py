@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from palpate.explore.errors import DataError
-from palpate.explore.runs.touchcodec import STEP_MM, exact_field
+from palpate.explore.runs.touchcodec import STEP_MM, exact_field32
 
 __all__ = [
     "DECODE",
@@ -28,6 +28,8 @@ DECODE = (
     "steps: depth_mm = reference_depth_mm + f.astype(float32) * float32(step_mm); "
     "absolute: depth_mm = f.astype(float32) * float32(step_mm); "
     "bits: depth_mm = (f.view(uint32) + reference_depth_mm.view(uint32)).view(float32); "
+    "then each (press, flat pixel index) of negative_zeros is set to -0.0 (a quantizing sensor's "
+    "rounding of a small negative depth, which a step field gives as +0.0); "
     "every operation in float32 or wrapping 32-bit integers, which gives the recorded bits; "
     "the reference image itself is coded so against a zero reference image"
 )
@@ -65,27 +67,55 @@ def decode_points_residual(code: np.ndarray) -> np.ndarray:
     return field.view(np.float32)
 
 
-def encode_residual(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray]:
-    """The kind of ``depth``'s exact field and its zigzagged second differences, uint32 (H, W).
+def encode_residual(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray, np.ndarray]:
+    """The kind of ``depth``'s exact field, its zigzagged second differences and -0.0 pixels.
+
+    The field is the touch codec's (`exact_field32`): a step field may leave up to one pixel in
+    64 +0.0 where the depth is -0.0, and names them, as a touch file does, rather than falling
+    to the bits field (several times larger).
 
     Args:
         depth: A float32 (H, W) depth image, mm.
         reference: The run's reference image, same shape.
+
+    Returns:
+        The kind, the uint32 (H, W) code, and the int64 flat indices of the pixels that decode
+        as +0.0 and are -0.0 (`decode_residual`'s ``negative_zeros``).
     """
-    depth = np.ascontiguousarray(depth, dtype=np.float32)
-    kind, field = exact_field(depth, np.ascontiguousarray(reference, dtype=np.float32))
-    wrapped = field.astype(np.int32)  # modulo 2**32: the bits kind may span more than int32
+    kind, wrapped, zeros = exact_field32(depth, reference)  # int32 modulo 2**32
     rows = np.diff(wrapped, n=2, axis=0, prepend=np.zeros((2, wrapped.shape[1]), np.int32))
     residual = np.diff(rows, n=2, axis=1, prepend=np.zeros((wrapped.shape[0], 2), np.int32))
-    return kind, _zigzag(residual)
+    return kind, _zigzag(residual), zeros.astype(np.int64)
 
 
-def decode_residual(kind: str, code: np.ndarray, reference: np.ndarray) -> np.ndarray:
+def decode_residual(
+    kind: str,
+    code: np.ndarray,
+    reference: np.ndarray,
+    negative_zeros: np.ndarray | None = None,
+) -> np.ndarray:
     """The float32 depth image `encode_residual` gave ``code`` for, bit for bit.
 
+    Args:
+        kind: The field's kind (`KINDS`).
+        code: The uint32 (H, W) code.
+        reference: The reference image it was coded against.
+        negative_zeros: Flat indices of the pixels that are -0.0 (`encode_residual`'s third).
+
     Raises:
-        DataError: An unknown kind, or a code not of the reference's shape.
+        DataError: An unknown kind, a code not of the reference's shape, or -0.0 pixels
+            outside the image.
     """
+    depth = _decode_field(kind, code, reference)
+    if negative_zeros is not None and np.size(negative_zeros):
+        where = np.asarray(negative_zeros, dtype=np.int64).ravel()
+        if where.min() < 0 or where.max() >= depth.size:
+            raise DataError(f"negative zeros outside the image {depth.shape}")
+        depth.ravel()[where] = np.float32(-0.0)
+    return depth
+
+
+def _decode_field(kind: str, code: np.ndarray, reference: np.ndarray) -> np.ndarray:
     code = np.asarray(code, dtype=np.uint32)
     reference = np.ascontiguousarray(reference, dtype=np.float32)
     if code.shape != reference.shape:

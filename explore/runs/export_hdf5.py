@@ -44,6 +44,18 @@ COMPRESSIONS = ("gzip", "lzf", "blosc2-zstd")
 # mm: float32 depth a reader takes as it is.
 DEPTHS = ("residual", "mm")
 REFERENCE_RESIDUAL = "reference_depth_residual"
+NEGATIVE_ZEROS = "depth_negative_zeros"
+VALID_ONCE = "valid_once"
+# HDF5 1.10's file format (what every h5py wheel since 2.8 reads): chunks indexed by a fixed
+# array rather than a B-tree, compact groups; 120 kB less a 64-press file, and the virtual
+# ``obs/valid`` needs 1.10 anyway.
+LIBVER = ("v110", "latest")
+_WHOLE_BYTES = 1 << 24  # an array up to 16 MB is one chunk (`_whole`)
+_COLUMN_ROWS = 1 << 20  # point cloud rows a chunk: 4 MB of one column, whole on most runs
+_NEGATIVE_ZEROS_UNITS = (
+    "(press, flat pixel index) of each pixel to set to -0.0 after decoding (a quantizing "
+    "sensor rounds a small negative depth to -0.0, which a step field gives as +0.0)"
+)
 GZIP_RESIDUAL_LEVEL = 9
 NO_DATA_CE = math.log(2.0)  # the map before any press (p = 0.5 everywhere): the first reward's base
 GYM_ENV_TYPE = 2  # robomimic's EnvType.GYM_TYPE: the env is built with gymnasium.make
@@ -130,7 +142,7 @@ def write_hdf5(
     h5py = library("h5py")
     packed = _filters(compression)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with h5py.File(path, "w") as out:
+    with h5py.File(path, "w", libver=LIBVER) as out:
         out.attrs.update(
             {"format": FORMAT, "format_version": 1, "palpate": __version__, "frame": FRAME}
         )
@@ -164,8 +176,21 @@ def _episode_attrs(demo: Any, run: RunDirectory, samples: int) -> None:
 
 
 def _dataset(group: Any, name: str, data: np.ndarray, units: str, packed: dict) -> None:
-    kwargs = packed if np.asarray(data).size > 1 else {}
-    group.create_dataset(name, data=data, **kwargs).attrs["units"] = units
+    group.create_dataset(name, data=data, **_whole(data, packed)).attrs["units"] = units
+
+
+def _whole(data: np.ndarray, packed: dict[str, Any]) -> dict[str, Any]:
+    """Filters for a small array: one chunk (at gzip -9), not h5py's tiles.
+
+    A tile is compressed alone and indexed: on a 64-press file the per-press series and the
+    truth grids took 87 kB in h5py's tiles at gzip -4, 20 kB as one chunk at -9.
+    """
+    data = np.asarray(data)
+    if data.size <= 1:
+        return {}
+    if data.nbytes > _WHOLE_BYTES:
+        return packed
+    return {**_level9(packed), "chunks": data.shape}
 
 
 def _steps(demo: Any, rows: Sequence[PressRow], packed: dict[str, Any]) -> None:
@@ -190,7 +215,7 @@ def _steps(demo: Any, rows: Sequence[PressRow], packed: dict[str, Any]) -> None:
     names = sorted({name for row in rows for name in (row.record.metrics or {})})
     for name in names:
         series = np.array([_metric(row, name) for row in rows], dtype=np.float64)
-        metrics.create_dataset(name, data=series)
+        metrics.create_dataset(name, data=series, **_whole(series, packed))
 
 
 def h5py_strings() -> Any:
@@ -223,12 +248,34 @@ def _observations(obs: Any, rows: Sequence[PressRow], packed: dict[str, Any], de
             _depth_mm(obs, rows, chunks, packed)
         else:
             _depth_residual(obs, rows, chunks, packed)
+        _valid(obs, rows, chunks, packed)
+
+
+def _valid(obs: Any, rows: Sequence[PressRow], chunks: tuple[int, ...], packed: dict) -> None:
+    """``obs/valid`` (T, H, W) bool; the mask once, and ``obs/valid`` a view of it, if one.
+
+    A sensor's valid mask is the same every press: stored once, with ``obs/valid`` an HDF5
+    virtual dataset mapping every press to it (any HDF5 reader since 1.10 reads it as the
+    stack, no plugin), it takes 2 kB rather than 4 kB a press.
+    """
+    first = np.asarray(rows[0].touch.valid, dtype=bool)
+    units = "bool, pixels the sensor measured"
+    if all(np.array_equal(row.touch.valid, first) for row in rows):
+        h5py = library("h5py")
+        once = obs.create_dataset(VALID_ONCE, data=first, chunks=first.shape, **_level9(packed))
+        once.attrs["units"] = f"{units}, the same every press (obs/valid maps every press here)"
+        layout = h5py.VirtualLayout(shape=(len(rows), *first.shape), dtype=bool)
+        source = h5py.VirtualSource(".", once.name, shape=first.shape)  # ".": this file
+        for t in range(len(rows)):
+            layout[t] = source
+        valid = obs.create_virtual_dataset("valid", layout)
+    else:
         valid = obs.create_dataset(
-            "valid", shape=(len(rows), *shape), dtype=bool, chunks=chunks, **packed
+            "valid", shape=(len(rows), *first.shape), dtype=bool, chunks=chunks, **packed
         )
         for t, row in enumerate(rows):
             valid[t] = row.touch.valid
-        valid.attrs["units"] = "bool, pixels the sensor measured"
+    valid.attrs["units"] = units
 
 
 def _depth_mm(obs: Any, rows: Sequence[PressRow], chunks: tuple[int, ...], packed: dict) -> None:
@@ -254,10 +301,11 @@ def _depth_residual(
     reference = rows[0].touch.reference
     if reference is None:
         raise DataError("the presses have depth images but no reference image to code them by")
-    kinds = []
+    kinds, zeros = [], []
     for t, row in enumerate(rows):
-        kind, stack[t] = encode_residual(np.asarray(row.touch.depth), reference)
+        kind, stack[t], where = encode_residual(np.asarray(row.touch.depth), reference)
         kinds.append(kind)
+        zeros.append(np.stack([np.full_like(where, t), where], axis=1))
     stack.attrs.update(
         {
             "units": "zigzagged second differences (rows, then columns) of each press's exact "
@@ -269,6 +317,8 @@ def _depth_residual(
             "bits_presses": kinds.count("bits"),
         }
     )
+    pixels = np.concatenate(zeros).reshape(-1, 2)
+    _dataset(obs, NEGATIVE_ZEROS, pixels, _NEGATIVE_ZEROS_UNITS, packed)
     strings = h5py_strings()
     kind = obs.create_dataset("depth_kind", data=np.array(kinds, dtype=object), dtype=strings)
     kind.attrs["units"] = (
@@ -284,13 +334,14 @@ def _reference(demo: Any, reference: np.ndarray, packed: dict[str, Any], depth: 
         demo.create_dataset("reference_depth_mm", data=reference, **packed)
         demo["reference_depth_mm"].attrs["units"] = f"mm; {units}"
         return
-    kind, code = encode_residual(reference, np.zeros_like(reference))
+    kind, code, zeros = encode_residual(reference, np.zeros_like(reference))
     # One chunk: the residual compresses better whole than in h5py's (80, 80) tiles.
     filters = {**_residual_filters(packed), "chunks": code.shape}
     image = demo.create_dataset(REFERENCE_RESIDUAL, data=code, **filters)
     image.attrs.update(
         {
             "kind": kind,
+            "negative_zeros": zeros,  # flat indices, as obs/depth_negative_zeros's second column
             "units": f"{units}, coded as obs/depth_residual against a zero image (read it with "
             "read_reference_mm, or the decode recipe there with reference_depth_mm = 0)",
         }
@@ -299,6 +350,10 @@ def _reference(demo: Any, reference: np.ndarray, packed: dict[str, Any], depth: 
 
 def _residual_filters(packed: dict[str, Any]) -> dict[str, Any]:
     # gzip -9: 5 % smaller than -4 on the residuals, at 0.3 s an image (BENCHMARKS.md 4).
+    return _level9(packed)
+
+
+def _level9(packed: dict[str, Any]) -> dict[str, Any]:
     return (
         {**packed, "compression_opts": GZIP_RESIDUAL_LEVEL}
         if packed.get("compression") == "gzip"
@@ -318,7 +373,9 @@ def read_reference_mm(demo: Any) -> np.ndarray:
         raise DataError(f"{demo.name} holds no reference image (the run kept no images)")
     image = demo[REFERENCE_RESIDUAL]
     code = np.asarray(image[()])
-    return decode_residual(_text(image.attrs["kind"]), code, np.zeros(code.shape, np.float32))
+    zeros = np.asarray(image.attrs.get("negative_zeros", []), dtype=np.int64)
+    kind = _text(image.attrs["kind"])
+    return decode_residual(kind, code, np.zeros(code.shape, np.float32), zeros)
 
 
 def read_depth_mm(demo: Any, index: int | slice = slice(None)) -> np.ndarray:
@@ -338,9 +395,17 @@ def read_depth_mm(demo: Any, index: int | slice = slice(None)) -> np.ndarray:
         raise DataError(f"{demo.name} holds no depth images (the run kept none)")
     reference = read_reference_mm(demo)
     codes, kinds = obs["depth_residual"][index], obs["depth_kind"][index]
+    # Files written before the -0.0 pixels were named hold none (their fields are bits there).
+    zeros = np.asarray(obs[NEGATIVE_ZEROS][()] if NEGATIVE_ZEROS in obs else np.zeros((0, 2)))
+    zeros = zeros.astype(np.int64).reshape(-1, 2)
+    presses = range(obs["depth_kind"].shape[0])
     if isinstance(index, int):
-        return decode_residual(_text(kinds), codes, reference)
-    images = [decode_residual(_text(k), c, reference) for k, c in zip(kinds, codes, strict=True)]
+        press = presses[index]
+        return decode_residual(_text(kinds), codes, reference, zeros[zeros[:, 0] == press, 1])
+    images = [
+        decode_residual(_text(k), c, reference, zeros[zeros[:, 0] == press, 1])
+        for press, k, c in zip(presses[index], kinds, codes, strict=True)
+    ]
     return np.stack(images) if images else np.zeros((0, *reference.shape), np.float32)
 
 
@@ -366,7 +431,7 @@ def _ragged(demo: Any, rows: Sequence[PressRow], packed: dict[str, Any], depth: 
     else:
         code = encode_points_residual(points)
         # One column a chunk: x, y on the pixel grid leave near-zero residuals, the deformation not.
-        column = (min(len(code), 1 << 16), 1)
+        column = (min(len(code), _COLUMN_ROWS), 1)
         kwargs = {**_residual_filters(packed), "chunks": column} if len(code) > 1 else {}
         stored = cloud.create_dataset("points_residual", data=code, **kwargs)
         stored.attrs.update(
@@ -394,6 +459,7 @@ def _truth(demo: Any, run: RunDirectory, packed: dict[str, Any]) -> None:
     grid = demo.create_group("truth")
     grid.attrs["units"] = "xs, ys and height in mm; masks bool, indexed [iy, ix]"
     for name in ("beads", "clusters", "height"):
-        grid.create_dataset(name, data=getattr(truth, name), **packed)
+        array = getattr(truth, name)
+        grid.create_dataset(name, data=array, **_whole(array, packed))
     grid.create_dataset("xs", data=truth.grid.xs).attrs["units"] = "mm"
     grid.create_dataset("ys", data=truth.grid.ys).attrs["units"] = "mm"

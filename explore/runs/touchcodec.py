@@ -35,6 +35,7 @@ __all__ = [
     "encode_depth",
     "encode_points",
     "exact_field",
+    "exact_field32",
 ]
 
 CODE_KEY = "depth_code"  # the byte planes as one array (the first packing: whole-member bzip2)
@@ -197,6 +198,19 @@ def exact_field(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarr
     if steps is not None:
         return kind, steps.astype(np.int64)
     return "bits", _bits(depth) - _bits(reference)
+
+
+def exact_field32(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray, np.ndarray]:
+    """`exact_field` as int32 (wrapping), with the flat indices of the pixels to set to -0.0.
+
+    What a touch file packs: a step field that gives +0.0 where the depth is -0.0 (up to one
+    pixel in 64) keeps the step field and names those pixels, rather than falling to the bits
+    field. Args and kinds as `exact_field`.
+    """
+    return _field32(
+        np.ascontiguousarray(depth, dtype=np.float32),
+        np.ascontiguousarray(reference, dtype=np.float32),
+    )
 
 
 def _field32(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray, np.ndarray]:

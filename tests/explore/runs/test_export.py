@@ -4,13 +4,14 @@ Also tests `cli.export`, `explore.runs.export_hdf5`, `explore.runs.export_depth`
 `explore.runs.export_lerobot` and `explore.runs.export_rows` (no test files of their own).
 """
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from palpate.cli import main
-from palpate.explore import ConfigurationError
+from palpate.explore import ConfigurationError, DataError
 from palpate.explore.episode import run_episode
 from palpate.explore.method.policies import ProposedPolicy
 from palpate.explore.method.settings import Budget, EpisodeSettings
@@ -153,8 +154,8 @@ def test_each_kind_of_exact_field_round_trips_through_the_residual(kind):
     else:  # noise in the low mantissa bits, a sign change, -0.0, NaN: no step field is exact
         depth = reference + rng.normal(0, 0.05, reference.shape).astype(np.float32)
         depth[0, :3] = [-1.5, np.float32(-0.0), np.nan]
-    found, code = encode_residual(depth, reference)
-    assert found == kind and code.dtype == np.uint32
+    found, code, zeros = encode_residual(depth, reference)
+    assert found == kind and code.dtype == np.uint32 and zeros.size == 0
     assert _same_bits(decode_residual(found, code, reference), depth)
     assert _same_bits(_numpy_decode(code, found, reference, 0.01), depth)
 
@@ -357,3 +358,61 @@ def test_presses_with_another_reference_still_decode_against_the_one_stored(run_
         demo = h5["data/demo_0"]
         assert _same_bits(read_depth_mm(demo), np.stack([row.touch.depth for row in rows]))
         assert _same_bits(read_reference_mm(demo), rows[0].touch.reference)
+
+
+def _quantized(depth, negative_zeros):
+    """``depth`` as a sensor reporting 0.01 mm steps gives it, with pixels of -0.0."""
+    image = np.rint(np.asarray(depth, np.float32) / np.float32(0.01)).astype(np.float32)
+    image = image * np.float32(0.01)
+    image.ravel()[negative_zeros] = np.float32(-0.0)
+    return image
+
+
+@pytest.mark.parametrize("share", [1, 200])
+def test_a_quantized_image_with_negative_zeros_keeps_its_step_field_and_its_bits(share):
+    # A quantizing sensor rounds a small negative depth to -0.0, which a step field gives as
+    # +0.0: a few are named, as a touch file names them (up to one in 64); all: the bits field.
+    rng = np.random.default_rng(5)
+    depth = rng.normal(0, 0.5, (128, 128))
+    where = rng.choice(depth.size, depth.size // share, replace=False)
+    image = _quantized(depth, where)
+    kind, code, zeros = encode_residual(image, np.zeros_like(image))
+    assert (kind == "bits") == (share == 1)
+    if kind != "bits":
+        negative = np.flatnonzero(np.signbit(image) & (image == 0))  # rint gives some too
+        assert set(where) <= set(negative) and zeros.tolist() == negative.tolist()
+    assert _same_bits(decode_residual(kind, code, np.zeros_like(image), zeros), image)
+    with pytest.raises(DataError, match="negative zeros outside"):
+        decode_residual("absolute", code, np.zeros_like(image), np.array([image.size]))
+
+
+class _QuantizingRig(DiscRig):
+    """A disc rig whose depth comes in 0.01 mm steps, with -0.0 in its corners (outside the
+    valid disc: perception does not see them)."""
+
+    def press(self, x, y):
+        touch = super().press(x, y)
+        side = touch.depth.shape[1]
+        corners = np.array([0, side - 1, touch.depth.size - side, touch.depth.size - 1])
+        return dataclasses.replace(touch, depth=_quantized(touch.depth, corners))
+
+
+def test_hdf5_of_a_quantized_run_stores_its_negative_zeros_and_reads_back_bit_for_bit(tmp_path):
+    path = tmp_path / "run"
+    rig = _QuantizingRig(cluster_centres(), noise_mm=0.2)
+    settings = EpisodeSettings(metric_step_mm=2.0, candidate_step_mm=5.0)
+    budget = Budget(2, 1, 1)
+    run_episode(rig, ProposedPolicy(), seed=1, budget=budget, settings=settings, run_dir=path)
+    _, touches, _ = _recorded(path)
+    assert all(np.signbit(t.depth[0, 0]) and t.depth[0, 0] == 0 for t in touches)
+    out = export_run(path, tmp_path / "run.h5", "hdf5")
+    with h5py.File(out, "r") as h5:
+        demo = h5["data/demo_0"]
+        kinds = {k.decode() for k in demo["obs/depth_kind"][()]}
+        assert "bits" not in kinds
+        assert len(demo["obs/depth_negative_zeros"]) > 0
+        stacked = np.stack([t.depth for t in touches])
+        assert _same_bits(read_depth_mm(demo), stacked)
+        assert _same_bits(read_depth_mm(demo, -1), stacked[-1])
+        assert demo["obs/valid"].is_virtual  # one mask, every press a view of it
+        np.testing.assert_array_equal(demo["obs/valid"][()], [t.valid for t in touches])
