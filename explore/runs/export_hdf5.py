@@ -1,8 +1,8 @@
 """A run as an HDF5 file in robomimic's layout: ``data/demo_0`` with (T, ...) arrays in time.
 
 Observations under ``obs/``, ``actions`` (T, 2), ``rewards``, ``dones``, the run's options and the
-environment's arguments as JSON attributes, the reference image once; chunked and compressed.
-Depth images as float32 ``obs/depth_mm`` or, smaller, as ``obs/depth_residual`` (`export_depth`).
+environment's arguments as JSON attributes, the reference image and valid mask once; chunked and
+compressed. Depth as float32 ``obs/depth_mm`` or, smaller, ``obs/depth_residual`` (`export_depth`).
 """
 
 from __future__ import annotations
@@ -46,6 +46,9 @@ DEPTHS = ("residual", "mm")
 REFERENCE_RESIDUAL = "reference_depth_residual"
 NEGATIVE_ZEROS = "depth_negative_zeros"
 VALID_ONCE = "valid_once"
+# 2: a step field's -0.0 pixels named in obs/depth_negative_zeros (a reader of version 1 would
+# give them as +0.0), the valid mask once in obs/valid_once with obs/valid a virtual view of it.
+FORMAT_VERSION = 2
 # HDF5 1.10's file format (what every h5py wheel since 2.8 reads): chunks indexed by a fixed
 # array rather than a B-tree, compact groups; 120 kB less a 64-press file, and the virtual
 # ``obs/valid`` needs 1.10 anyway.
@@ -144,7 +147,12 @@ def write_hdf5(
     path.parent.mkdir(parents=True, exist_ok=True)
     with h5py.File(path, "w", libver=LIBVER) as out:
         out.attrs.update(
-            {"format": FORMAT, "format_version": 1, "palpate": __version__, "frame": FRAME}
+            {
+                "format": FORMAT,
+                "format_version": FORMAT_VERSION,
+                "palpate": __version__,
+                "frame": FRAME,
+            }
         )
         data = out.create_group("data")
         data.attrs["total"] = len(rows)
@@ -260,7 +268,7 @@ def _valid(obs: Any, rows: Sequence[PressRow], chunks: tuple[int, ...], packed: 
     """
     first = np.asarray(rows[0].touch.valid, dtype=bool)
     units = "bool, pixels the sensor measured"
-    if all(np.array_equal(row.touch.valid, first) for row in rows):
+    if all(np.array_equal(np.asarray(row.touch.valid, dtype=bool), first) for row in rows):
         h5py = library("h5py")
         once = obs.create_dataset(VALID_ONCE, data=first, chunks=first.shape, **_level9(packed))
         once.attrs["units"] = f"{units}, the same every press (obs/valid maps every press here)"
@@ -427,7 +435,9 @@ def _ragged(demo: Any, rows: Sequence[PressRow], packed: dict[str, Any], depth: 
     sizes = np.array([len(c) for c in clouds], dtype=np.int64)
     points = np.concatenate(clouds)
     if depth == "mm":
-        _dataset(cloud, "points_mm", points, "mm (x, y, deformation)", packed)
+        # h5py's tiles, not one chunk: shuffle across the interleaved columns packs worse.
+        stored = cloud.create_dataset("points_mm", data=points, **(packed if len(points) else {}))
+        stored.attrs["units"] = "mm (x, y, deformation)"
     else:
         code = encode_points_residual(points)
         # One column a chunk: x, y on the pixel grid leave near-zero residuals, the deformation not.
