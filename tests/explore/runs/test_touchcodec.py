@@ -220,6 +220,45 @@ def test_a_resumed_version_2_run_keeps_writing_its_own_packing_bit_for_bit(tmp_p
         assert archive.getinfo("depth_code.npy").compress_type == zipfile.ZIP_BZIP2
 
 
+def test_a_version_2_episode_resumed_stays_version_2_and_ends_as_it_would_have(
+    tmp_path, monkeypatch
+):
+    from palpate.explore.method.settings import Budget, EpisodeSettings
+    from palpate.explore.runs import journal
+
+    settings = EpisodeSettings(metric_step_mm=2.0, candidate_step_mm=5.0, snapshots=(3,))
+
+    def episode(resume):
+        return run_episode(
+            DiscRig(cluster_centres(), noise_mm=0.2),
+            ProposedPolicy(),
+            seed=3,
+            budget=Budget(3, 1, 1),
+            settings=settings,
+            run_dir=tmp_path / "run",
+            resume=resume,
+        )
+
+    with monkeypatch.context() as patch:  # a run started by the palpate of format 2
+        patch.setattr(journal, "RUN_FORMAT_VERSION", 2)
+        first = episode(resume=False)
+    run = RunDirectory.open(tmp_path / "run")
+    assert run.config["version"] == 2
+    last = run.read_touch(4)
+    (tmp_path / "run" / "result.json").unlink()
+    run.touch_path(4).unlink()
+    again = episode(resume=True)
+    assert again.resumed_from == 4
+    reopened = RunDirectory.open(tmp_path / "run")
+    assert reopened.config["version"] == 2
+    for index in range(5):
+        members = _members(reopened.touch_path(index))
+        assert "depth_code" in members and "depth_planes" not in members
+    assert _same_bits(reopened.read_touch(4).depth, last.depth)
+    assert _same_bits(reopened.read_touch(4).cloud, last.cloud)
+    np.testing.assert_array_equal(again.final.probability, first.final.probability)
+
+
 def test_a_version_2_run_whose_planes_are_packed_one_by_one_keeps_that_packing(tmp_path):
     # Written by palpate between the packed planes and format 3: one packing per directory.
     rig = DiscRig(cluster_centres(), noise_mm=0.2)
