@@ -19,6 +19,9 @@ from tests.hardware.helpers import connect
 
 # tqdm keeps one monitor thread for the whole process once a progress bar has existed.
 _PROCESS_WIDE_THREADS = frozenset({"tqdm_monitor"})
+# The touch codec keeps one pool of (at most four) threads a process once a depth image of run
+# format 3 was packed or unpacked with more than one CPU free (`touchcodec._map`).
+_PROCESS_WIDE_PREFIXES = ("touchcodec_",)
 
 
 @pytest.fixture(autouse=True)
@@ -31,7 +34,10 @@ def no_leaked_threads() -> Iterator[None]:
         alive = [
             t
             for t in threading.enumerate()
-            if t not in before and t.is_alive() and t.name not in _PROCESS_WIDE_THREADS
+            if t not in before
+            and t.is_alive()
+            and t.name not in _PROCESS_WIDE_THREADS
+            and not t.name.startswith(_PROCESS_WIDE_PREFIXES)
         ]
         if not alive or time.monotonic() > deadline:
             break
