@@ -20,6 +20,7 @@ from palpate.explore.rig import (
     Resumption,
     Rig,
     RigBase,
+    SensorFootprint,
     Touch,
     Workspace,
 )
@@ -36,6 +37,7 @@ __all__ = [
     "Rig",
     "RigBase",
     "RigError",
+    "SensorFootprint",
     "Touch",
     "TruncatedRecordError",
     "Workspace",

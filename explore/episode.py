@@ -24,6 +24,7 @@ from threadpoolctl import threadpool_limits
 from palpate import __version__
 from palpate.explore.errors import DataError
 from palpate.explore.method.carried_settings import settings_for
+from palpate.explore.method.footprint import Footprint
 from palpate.explore.method.gp import LaplaceGPC, probit_average
 from palpate.explore.method.metrics import (
     BeadGroups,
@@ -37,7 +38,15 @@ from palpate.explore.method.perception import Perception, perceive
 from palpate.explore.method.policies import Candidates, Phase, PlanningState, Policy
 from palpate.explore.method.settings import Budget, EpisodeSettings, default_snapshots
 from palpate.explore.method.topography import HeightMap
-from palpate.explore.rig import Grid, GroundTruth, ObjectRegion, Rig, Touch, Workspace
+from palpate.explore.rig import (
+    Grid,
+    GroundTruth,
+    ObjectRegion,
+    Rig,
+    SensorFootprint,
+    Touch,
+    Workspace,
+)
 from palpate.explore.runs.journal import RunDirectory
 from palpate.explore.runs.recorder import RunRecorder, require_run_dir
 from palpate.explore.runs.results import EpisodeResult, MapSnapshot, StepRecord, write_result
@@ -101,6 +110,8 @@ class Episode:
         recorder: Receives every perceived touch and every step record as they happen.
         region: Where objects can be (the rig's `Rig.object_region`); with
             ``settings.candidates_in_region`` only candidates there are pressed.
+        footprint: The sensor's detection curve (the rig's `Rig.footprint`), handed to the
+            policy in every planning state; None when the rig has none.
         observers: Shown every step, pressed or replayed, once the episode has absorbed it.
     """
 
@@ -113,8 +124,10 @@ class Episode:
         recorder: Recorder | None = None,
         region: ObjectRegion | None = None,
         observers: Sequence[Observer] = (),
+        footprint: SensorFootprint | None = None,
     ) -> None:
         self.workspace, self.budget, self.settings, self.truth = workspace, budget, settings, truth
+        self.footprint = None if footprint is None else Footprint.of_sensor(footprint)
         self.recorder = recorder
         self.observers = tuple(observers)
         self.grid = workspace.grid(settings.metric_step_mm)
@@ -320,6 +333,7 @@ class Episode:
             self.gp,
             self.candidates,
             settings=self.settings,
+            footprint=self.footprint,
         )
         phase = self._next_phase(state.latent_on_candidates)
         if phase is None:
@@ -558,7 +572,14 @@ def run_episode(
         recorder = RunRecorder.open(run, config, resume, settings.save_images, repress)
         recorder.begin(rig, truth, resume)
     episode = Episode(
-        rig.workspace, budget, settings, truth, recorder, rig.object_region(), observers
+        rig.workspace,
+        budget,
+        settings,
+        truth,
+        recorder,
+        rig.object_region(),
+        observers,
+        rig.footprint(),
     )
     started = time.perf_counter()
     with _blas_threads(settings.blas_threads):
@@ -600,6 +621,7 @@ def _run_config(
         "workspace": asdict(rig.workspace),
         "rig": dict(rig.describe()),
         "object_region": _region_json(rig.object_region()),  # the candidates' region
+        "footprint": _footprint_json(rig.footprint()),  # the sensor's, as the policy got it
         "ground_truth": truth,
         "versions": {
             "palpate": __version__,
@@ -612,6 +634,10 @@ def _run_config(
 
 def _region_json(region: ObjectRegion | None) -> dict[str, Any] | None:
     return None if region is None else region.to_json()
+
+
+def _footprint_json(footprint: SensorFootprint | None) -> dict[str, Any] | None:
+    return None if footprint is None else footprint.to_json()
 
 
 def object_region(value: Mapping[str, Any] | None) -> ObjectRegion | None:

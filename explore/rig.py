@@ -6,6 +6,7 @@ A simulated rig and the live CNC rig both implement `Rig`; the method only ever 
 from __future__ import annotations
 
 import abc
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -24,6 +25,7 @@ __all__ = [
     "Resumption",
     "Rig",
     "RigBase",
+    "SensorFootprint",
     "Touch",
     "Workspace",
 ]
@@ -394,6 +396,76 @@ class ObjectRegion:
         return np.all(distance <= self.radius_mm + margin_mm + _GRID_TOLERANCE, axis=1)
 
 
+@dataclass(frozen=True)
+class SensorFootprint:
+    """The sensor's detection curve as a rig knows it: presses that felt a bead, by offset.
+
+    ``felt[i]`` of ``presses[i]`` presses felt a lone bead ``offsets_mm[i]`` off the press axis,
+    at the press depth the rig uses; the method reads P(felt | d) off it (`Footprint`), so that a
+    policy takes the curve of the sensor it is pressing with.
+
+    Attributes:
+        offsets_mm: Offsets from the press axis, mm, increasing, non-negative.
+        felt: Presses at each offset that felt the bead.
+        presses: Presses at each offset (at least one each).
+        press_depth_mm: The press depth the curve was measured at, mm.
+        source: Where the curve comes from (the simulated calibration, or ``rig calibrate``).
+    """
+
+    offsets_mm: tuple[float, ...]
+    felt: tuple[int, ...]
+    presses: tuple[int, ...]
+    press_depth_mm: float
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        offsets = tuple(float(d) for d in self.offsets_mm)
+        felt = tuple(int(k) for k in self.felt)
+        presses = tuple(int(n) for n in self.presses)
+        if not offsets or not (len(offsets) == len(felt) == len(presses)):
+            raise DataError("a sensor footprint needs one felt and one press count per offset")
+        if not all(math.isfinite(d) and d >= 0 for d in offsets):
+            raise DataError("sensor footprint offsets must be finite, non-negative mm")
+        if any(b <= a for a, b in itertools.pairwise(offsets)):
+            raise DataError("sensor footprint offsets must increase")
+        if any(n < 1 or not 0 <= k <= n for k, n in zip(felt, presses, strict=True)):
+            raise DataError("every footprint offset needs presses, and at most as many felt")
+        if not (math.isfinite(self.press_depth_mm) and self.press_depth_mm > 0):
+            raise DataError(f"press_depth_mm must be positive, got {self.press_depth_mm!r}")
+        object.__setattr__(self, "offsets_mm", offsets)
+        object.__setattr__(self, "felt", felt)
+        object.__setattr__(self, "presses", presses)
+        object.__setattr__(self, "press_depth_mm", float(self.press_depth_mm))
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-able form (a run's ``run.json`` keeps it)."""
+        return {
+            "offsets_mm": list(self.offsets_mm),
+            "felt": list(self.felt),
+            "presses": list(self.presses),
+            "press_depth_mm": self.press_depth_mm,
+            "source": self.source,
+        }
+
+    @classmethod
+    def from_json(cls, value: Mapping[str, Any]) -> SensorFootprint:
+        """Rebuild a footprint written by `to_json`.
+
+        Raises:
+            DataError: ``value`` is not such a footprint.
+        """
+        try:
+            return cls(
+                tuple(value["offsets_mm"]),
+                tuple(value["felt"]),
+                tuple(value["presses"]),
+                float(value["press_depth_mm"]),
+                str(value.get("source", "")),
+            )
+        except (KeyError, TypeError, ValueError) as error:
+            raise DataError(f"malformed sensor footprint ({error!r})") from None
+
+
 def _hull(points: np.ndarray) -> np.ndarray:
     """Convex hull vertices, counter-clockwise (Andrew's monotone chain)."""
     unique = np.unique(points, axis=0)
@@ -462,6 +534,10 @@ class Rig(Protocol):
         """Where objects can be (a plate's hole field and the bead radius); None if unknown."""
         ...
 
+    def footprint(self) -> SensorFootprint | None:
+        """The sensor's detection curve at the rig's press depth; None if the rig has none."""
+        ...
+
     def resume(self, resumption: Resumption) -> None:
         """Pick up a recorded run before its next press (numbering, recorded frames)."""
         ...
@@ -507,6 +583,13 @@ class RigBase(abc.ABC):
 
     def object_region(self) -> ObjectRegion | None:
         """Where objects can be; the default does not know (None)."""
+        return None
+
+    def footprint(self) -> SensorFootprint | None:
+        """The sensor's detection curve; the default has none measured (None).
+
+        A policy that needs one then takes its documented default and logs that it did.
+        """
         return None
 
     def resume(self, resumption: Resumption) -> None:  # noqa: B027 - a deterministic rig needs nothing

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import hashlib
+import json
 import math
 import re
 import tomllib
@@ -17,8 +18,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from palpate.explore.errors import ConfigurationError, WorkspaceError
-from palpate.explore.rig import Workspace
+from palpate.explore.errors import ConfigurationError, DataError, WorkspaceError
+from palpate.explore.rig import SensorFootprint, Workspace
 from palpate.hardware.envelope import Envelope
 from palpate.hardware.frames import MachineTransform
 
@@ -35,6 +36,7 @@ __all__ = [
     "load_calibration",
     "parse_calibration",
     "sensor_changes",
+    "with_footprint",
 ]
 
 
@@ -158,6 +160,8 @@ class Calibration:
         camera: Camera and crop settings.
         depth: The depth model.
         timeouts: Bounds on every wait.
+        footprint: The sensor's detection curve `rig calibrate` measured (the optional
+            ``[footprint]`` table), None until it has.
         source: The file it was read from.
         sha256: Digest of that file's text.
     """
@@ -170,6 +174,7 @@ class Calibration:
     camera: CameraSettings
     depth: DepthSettings
     timeouts: Timeouts
+    footprint: SensorFootprint | None = None
     source: str | None = None
     sha256: str | None = None
 
@@ -327,6 +332,15 @@ def _model_spec(value: Any) -> str:
     return value
 
 
+def _list(item: _Check) -> _Check:
+    def check(value: Any) -> tuple[Any, ...]:
+        if not isinstance(value, list) or not value:
+            raise ValueError(f"must be a non-empty list, got {value!r}")
+        return tuple(item(v) for v in value)
+
+    return check
+
+
 def _text(value: Any) -> str:
     if not isinstance(value, str) or not value:
         raise ValueError(f"must be a non-empty string, got {value!r}")
@@ -376,8 +390,15 @@ _SCHEMA: dict[str, dict[str, tuple[_Check, bool]]] = {
         "hold_s": (_number(positive=True), False),
         "status_s": (_number(positive=True), False),
     },
+    "footprint": {
+        "press_depth_mm": (_number(positive=True), True),
+        "offsets_mm": (_list(_number(minimum=0.0)), True),
+        "felt": (_list(_integer(minimum=0)), True),
+        "presses": (_list(_integer(minimum=1)), True),
+        "measured": (_text, False),
+    },
 }
-_OPTIONAL_TABLES = frozenset({"depth"})
+_OPTIONAL_TABLES = frozenset({"depth", "footprint"})
 
 
 class _Locator:
@@ -464,7 +485,25 @@ def _build(r: _Reader, base: Path) -> Calibration:
     replay_dir = None if replay is None else (base / replay).resolve()
     timeouts = Timeouts(**_table(r, "timeouts"))
     depth = DepthSettings(model, replay_dir, **_table(r, "depth", ("timeout_s",)))
-    return Calibration(machine, press, feeds, workspace, envelope, camera, depth, timeouts)
+    footprint = _footprint(r) if "footprint" in r.data else None
+    return Calibration(
+        machine, press, feeds, workspace, envelope, camera, depth, timeouts, footprint
+    )
+
+
+def _footprint(r: _Reader) -> SensorFootprint:
+    """The ``[footprint]`` table: the detection curve `rig calibrate` measured."""
+    measured = r.get("footprint", "measured")
+    try:
+        return SensorFootprint(
+            r.get("footprint", "offsets_mm"),
+            r.get("footprint", "felt"),
+            r.get("footprint", "presses"),
+            r.get("footprint", "press_depth_mm"),
+            f"rig calibrate{'' if measured is None else f' ({measured})'}",
+        )
+    except DataError as error:
+        raise r.error(str(error), "footprint") from None
 
 
 def _table(r: _Reader, table: str, keys: tuple[str, ...] | None = None) -> dict[str, Any]:
@@ -487,6 +526,13 @@ def _cross_check(c: Calibration, r: _Reader) -> None:
             f"a press reaches z = {c.press.press_z_mm:g} mm, below the envelope floor "
             f"{c.envelope.z_floor_mm:g} mm",
             "press",
+            "press_depth_mm",
+        )
+    if c.footprint is not None and c.footprint.press_depth_mm != c.press.press_depth_mm:
+        raise r.error(
+            f"measured at a {c.footprint.press_depth_mm:g} mm press, but the rig presses "
+            f"{c.press.press_depth_mm:g} mm deep: run `palpate rig calibrate` again",
+            "footprint",
             "press_depth_mm",
         )
     if c.press.safe_z_mm <= c.press.foam_surface_z_mm:
@@ -556,6 +602,47 @@ def edit_calibration(text: str, changes: dict[tuple[str, str], Any], path: str |
         ending = "\n" if lines[index].endswith("\n") else ""
         lines[index] = match.group(1) + _toml_value(value) + match.group(3) + ending
     edited = "".join(lines)
+    parse_calibration(edited, path)
+    return edited
+
+
+def with_footprint(text: str, footprint: SensorFootprint, measured: str, path: str | Path) -> str:
+    """``text`` with its ``[footprint]`` table (appended, or put in place of the old one).
+
+    Everything outside the table stays as it was; the result is validated as a calibration file.
+
+    Args:
+        text: The calibration file's text.
+        footprint: The detection curve `rig calibrate` measured.
+        measured: When and where, in a few words (kept as ``measured``).
+        path: The file, for messages.
+
+    Raises:
+        ConfigurationError: The edited file does not validate (e.g. another press depth).
+    """
+    lines = text.splitlines(keepends=True)
+    start = next(
+        (i for i, line in enumerate(lines) if re.match(r"^\s*\[\s*footprint\s*\]", line)), None
+    )
+    if start is not None:
+        end = next(
+            (i for i in range(start + 1, len(lines)) if re.match(r"^\s*\[", lines[i])),
+            len(lines),
+        )
+        lines = lines[:start] + lines[end:]
+    kept = "".join(lines).rstrip("\n")
+    table = [
+        "[footprint]",
+        "# The sensor's detection curve, measured by `palpate rig calibrate`: of `presses[i]`",
+        "# presses `offsets_mm[i]` off the bead, `felt[i]` felt it. The method's policies read",
+        "# P(felt | offset) from it; without this table they use a documented default.",
+        f"press_depth_mm = {_toml_value(float(footprint.press_depth_mm))}",
+        f"offsets_mm = {_toml_value([float(d) for d in footprint.offsets_mm])}",
+        f"felt = {_toml_value(list(footprint.felt))}",
+        f"presses = {_toml_value(list(footprint.presses))}",
+        f"measured = {json.dumps(measured)}",
+    ]
+    edited = f"{kept}\n\n" + "\n".join(table) + "\n"
     parse_calibration(edited, path)
     return edited
 

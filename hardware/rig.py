@@ -25,6 +25,7 @@ from palpate.explore.rig import (
     ObjectRegion,
     Resumption,
     RigBase,
+    SensorFootprint,
     Touch,
 )
 from palpate.hardware.calibration import Calibration
@@ -298,6 +299,10 @@ class CncRig(RigBase):
     def object_region(self) -> ObjectRegion | None:
         """Where objects can be, when the rig was told (the plate's hole field)."""
         return self._region
+
+    def footprint(self) -> SensorFootprint | None:
+        """The detection curve `rig calibrate` wrote into the calibration, if it has."""
+        return self.calibration.footprint
 
     # ------------------------------------------------------------------ the press
 

@@ -289,6 +289,7 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             self._episode_settings,
             truth,
             region=rig.object_region(),
+            footprint=rig.footprint(),
         )
         self._episode_seed = episode_seed
         if self.reward_grid == "candidates":

@@ -11,6 +11,7 @@ from dataclasses import dataclass, fields, replace
 
 from palpate.explore.errors import ConfigurationError
 from palpate.explore.method.footprint import Footprint
+from palpate.explore.rig import SensorFootprint
 from palpate.sim.calibration import (
     CALIBRATIONS,
     CONTACT_CONSTANTS,
@@ -26,6 +27,7 @@ __all__ = [
     "SensorParams",
     "footprint_depths_mm",
     "measured_footprint",
+    "sensor_footprint",
 ]
 
 RELIEF_MODES = ("cache", "direct")
@@ -288,3 +290,36 @@ def measured_footprint(
         )
     offsets = [k * _FOOTPRINT_STEP_MM for k in range(len(felt))]
     return Footprint.from_counts(offsets, felt, [_FOOTPRINT_PRESSES] * len(felt), press_depth_mm)
+
+
+# The depth pass's choices render the same relief to within hundredths of a mm: a curve
+# measured under the defaults holds for them too.
+_FOOTPRINT_INDIFFERENT = ("relief", "renderer")
+
+
+def sensor_footprint(sensor: SensorParams, press_depth_mm: float) -> SensorFootprint | None:
+    """The detection curve a simulated rig reports (`Rig.footprint`), or None if not measured.
+
+    The sensor's calibration's curve at the press depth (`measured_footprint`) when the sensor
+    is that calibration's as the footprint benchmark pressed it (any relief mode and renderer);
+    None for a variation of it (other constants, noise or a mounting error) or a press depth no
+    curve was measured at: the policy then says it falls back on its default.
+
+    Args:
+        sensor: The rig's sensor.
+        press_depth_mm: The rig's press depth, mm.
+    """
+    measured_as = SensorParams(calibration=sensor.calibration)
+    kept = {name: getattr(measured_as, name) for name in _FOOTPRINT_INDIFFERENT}
+    if replace(sensor, **kept) != measured_as:
+        return None
+    if float(press_depth_mm) not in footprint_depths_mm(sensor.calibration):
+        return None
+    curve = measured_footprint(press_depth_mm, sensor.calibration)
+    return SensorFootprint(
+        curve.offsets_mm,
+        curve.felt,
+        curve.presses,
+        curve.press_depth_mm,
+        f"the testbed's {sensor.calibration} calibration (benchmarks/footprint.py)",
+    )

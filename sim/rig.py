@@ -16,12 +16,20 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from palpate.explore.errors import RigError
-from palpate.explore.rig import Grid, GroundTruth, ObjectRegion, RigBase, Touch, Workspace
+from palpate.explore.rig import (
+    Grid,
+    GroundTruth,
+    ObjectRegion,
+    RigBase,
+    SensorFootprint,
+    Touch,
+    Workspace,
+)
 from palpate.explore.seeding import check_seed
 from palpate.sim.calibration import DEFAULT_CALIBRATION
 from palpate.sim.calibration import calibration as check_calibration
 from palpate.sim.geometry import PlateGeometry
-from palpate.sim.params import SensorParams
+from palpate.sim.params import SensorParams, sensor_footprint
 from palpate.sim.plate import BeadConfiguration
 from palpate.sim.sensor import DenseTact
 
@@ -145,6 +153,13 @@ class SimRig(RigBase):
     def object_region(self) -> ObjectRegion:
         """The plate's hole field and the bead radius: where a bead can be."""
         return self.plate.object_region()
+
+    def footprint(self) -> SensorFootprint | None:
+        """The sensor's calibration's measured curve at the plate's press depth.
+
+        None for a sensor or depth no curve was measured for (`sim.params.sensor_footprint`).
+        """
+        return sensor_footprint(self.sensor, self.plate.press_depth_mm)
 
     def describe(self) -> Mapping[str, Any]:
         """Return a JSON-able description of the rig for a run's ``run.json``."""

@@ -15,6 +15,7 @@ import numpy as np
 from scipy.stats import binomtest
 
 from palpate.explore.errors import ConfigurationError, DataError
+from palpate.explore.rig import SensorFootprint
 
 __all__ = ["Footprint", "estimate_footprint", "wilson_interval"]
 
@@ -96,6 +97,13 @@ class Footprint:
             tuple(lo for lo, _ in intervals),
             tuple(hi for _, hi in intervals),
             confidence,
+        )
+
+    @classmethod
+    def of_sensor(cls, curve: SensorFootprint, confidence: float = 0.95) -> Footprint:
+        """The footprint of the detection curve a rig reports (`Rig.footprint`)."""
+        return cls.from_counts(
+            curve.offsets_mm, curve.felt, curve.presses, curve.press_depth_mm, confidence
         )
 
     def probability(self, d_mm: float | np.ndarray) -> float | np.ndarray:

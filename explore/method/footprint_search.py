@@ -7,8 +7,9 @@ found group is also pressed across its likely inside, as the raster's rows run a
 
 from __future__ import annotations
 
+import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -24,12 +25,17 @@ from palpate.explore.method.search import (
     _unpressed,
 )
 from palpate.explore.method.soft_coverage import SoftCoverage, posterior_presence
+from palpate.explore.rig import Workspace
 
 __all__ = ["DEFAULT_FOOTPRINT", "FootprintSearchPolicy", "boundary_gain", "search_gain"]
 
-# The default sensor's footprint at its 12 mm press (benchmarks/footprint.py, 96 presses an
-# offset, 0-10 mm in 0.5 mm steps). The method may not import the testbed; a test keeps this
-# equal to `palpate.sim.params.measured_footprint(12.0)`.
+log = logging.getLogger(__name__)
+
+# The footprint a policy falls back on when the rig reports none (`Rig.footprint` is None: a
+# live rig that `rig calibrate` has not measured, a rig of one's own): the testbed's `paper`
+# calibration at its 12 mm press (benchmarks/footprint.py, 96 presses an offset, 0-10 mm in
+# 0.5 mm steps). The method may not import the testbed; a test keeps this equal to
+# `palpate.sim.params.measured_footprint(12.0)`.
 DEFAULT_FOOTPRINT = Footprint.from_counts(
     [0.5 * k for k in range(21)],
     (96, 96, 96, 95, 96, 96, 96, 96, 95, 94, 92, 86, 75, 58, 41, 19, 12, 0, 0, 0, 0),
@@ -99,7 +105,9 @@ class FootprintSearchPolicy(SearchMapPolicy):
       press across a found block's inside, where the boundary terms press its edge hole by hole.
 
     Attributes:
-        footprint: The sensor's measured footprint at the rig's press depth.
+        footprint: The sensor's measured footprint at the rig's press depth; None (the
+            default): the one the rig reports (`PlanningState.footprint`, from `Rig.footprint`),
+            or `DEFAULT_FOOTPRINT` when it reports none (logged as a warning).
         residual: Miss chance at which a site counts as ruled out for the search.
         boundary_residual: Miss chance at which a found group's boundary site counts as
             resolved: the stopping rule (a group is mapped once each boundary site is felt or
@@ -111,13 +119,14 @@ class FootprintSearchPolicy(SearchMapPolicy):
             its first look, as `SearchMapPolicy` guarantees), the footprint's second looks after.
     """
 
-    footprint: Footprint = DEFAULT_FOOTPRINT
+    footprint: Footprint | None = None
     residual: float = 0.05
     boundary_residual: float = 0.25
     inside_weight: float = 0.0
     prior_from_map: bool = True
     cover_first: bool = False
     name: str = "search-footprint"
+    _episode_footprint: Footprint | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -130,10 +139,36 @@ class FootprintSearchPolicy(SearchMapPolicy):
         if not (math.isfinite(self.inside_weight) and self.inside_weight >= 0):
             raise ConfigurationError(f"inside weight must be >= 0, got {self.inside_weight}")
 
+    def reset(self, workspace: Workspace, n_prior: int, rng: np.random.Generator) -> None:
+        """Start a new episode (the footprint is taken at the first press)."""
+        super().reset(workspace, n_prior, rng)
+        self._episode_footprint = None
+
+    @property
+    def episode_footprint(self) -> Footprint | None:
+        """The footprint this episode presses with (None before its first press)."""
+        return self._episode_footprint
+
+    def _footprint_for(self, state: PlanningState) -> Footprint:
+        """The given footprint, else the rig's, else `DEFAULT_FOOTPRINT` (said in the log)."""
+        if self.footprint is not None:
+            return self.footprint
+        if state.footprint is not None:
+            return state.footprint
+        log.warning(
+            "%s: the rig reports no sensor footprint; using the default (the testbed's paper "
+            "calibration at a 12 mm press). Measure it with `palpate rig calibrate`.",
+            self.name,
+        )
+        return DEFAULT_FOOTPRINT
+
     def _coverage_of(self, sites: np.ndarray) -> Coverage:
-        return SoftCoverage(sites, self.clear_radius_mm, self.footprint, self.residual)
+        assert self._episode_footprint is not None  # taken in _setup, before the layout
+        return SoftCoverage(sites, self.clear_radius_mm, self._episode_footprint, self.residual)
 
     def _setup(self, state: PlanningState) -> _Plan:
+        if self._plan is None:
+            self._episode_footprint = self._footprint_for(state)
         plan = super()._setup(state)
         if plan.felt is None:  # just laid out
             coverage = plan.tracker.coverage
@@ -199,6 +234,13 @@ class FootprintSearchPolicy(SearchMapPolicy):
             "inside_weight": self.inside_weight,
             "prior_from_map": self.prior_from_map,
             "cover_first": self.cover_first,
+            **self._footprint_description(),
+        }
+
+    def _footprint_description(self) -> dict[str, Any]:
+        if self.footprint is None:
+            return {"footprint": "rig"}  # the run's "footprint" (run.json) holds the rig's
+        return {
             "footprint_depth_mm": self.footprint.press_depth_mm,
             "footprint_p_felt": list(self.footprint.p_felt),
         }

@@ -21,6 +21,7 @@ from palpate.explore.method.acquisition import (
     centered_discrepancy_with_grid,
 )
 from palpate.explore.method.carried_settings import settings_for
+from palpate.explore.method.footprint import Footprint
 from palpate.explore.method.gp import LaplaceGPC, probit_average
 from palpate.explore.rig import Grid, ObjectRegion, Workspace
 
@@ -130,6 +131,8 @@ class PlanningState:
         candidates: The candidate grid and which of its points are still available.
         settings: The episode's settings (None for a state built by hand), so that a policy
             that needs settings of its own can check it got them.
+        footprint: The sensor's detection curve as the rig reports it (`Rig.footprint`; None
+            when the rig has none): a policy that reads P(felt | d) takes this sensor's.
     """
 
     workspace: Workspace
@@ -141,6 +144,7 @@ class PlanningState:
     candidates: Candidates
     _latent: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     settings: EpisodeSettings | None = field(default=None, repr=False)
+    footprint: Footprint | None = field(default=None, repr=False)
 
     def latent_on_candidates(self) -> tuple[np.ndarray, np.ndarray]:
         """GP latent mean and variance on the candidate grid, ``(ny, nx)`` each (cached)."""

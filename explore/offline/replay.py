@@ -23,6 +23,7 @@ from palpate.explore.rig import (
     GroundTruthSource,
     ObjectRegion,
     RigBase,
+    SensorFootprint,
     Touch,
     Workspace,
 )
@@ -146,6 +147,11 @@ class ReplayRig(RigBase):
         """Where objects can be, as the recording's rig said (None if it did not)."""
         region = self.run.config.get("object_region")
         return None if region is None else ObjectRegion.from_json(region)
+
+    def footprint(self) -> SensorFootprint | None:
+        """The recording rig's detection curve (None if it reported none, or ran before)."""
+        curve = self.run.config.get("footprint")
+        return None if curve is None else SensorFootprint.from_json(curve)
 
     def describe(self) -> Mapping[str, Any]:
         """What answers the presses: the recording and the radius (its ``identity``)."""

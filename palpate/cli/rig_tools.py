@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from palpate.cli.options import Progress, configuration_path
 from palpate.explore.errors import ConfigurationError
-from palpate.explore.rig import GroundTruthSource
+from palpate.explore.rig import GroundTruthSource, SensorFootprint
 
 if TYPE_CHECKING:
     from palpate.explore.method.footprint import Footprint
@@ -323,6 +323,7 @@ def _write_fit(args: argparse.Namespace, calibration: Calibration, fit: SensorFi
         default_calibration_path,
         edit_calibration,
         sensor_changes,
+        with_footprint,
     )
 
     source = Path(calibration.source or default_calibration_path())
@@ -332,6 +333,13 @@ def _write_fit(args: argparse.Namespace, calibration: Calibration, fit: SensorFi
     )
     target = Path(args.out) if args.out else source
     new = edit_calibration(text, changes, target)
+    if fit.footprint is not None:  # the policies read P(felt | d) from it (`Rig.footprint`)
+        curve = fit.footprint
+        measured = SensorFootprint(
+            curve.offsets_mm, curve.felt, curve.presses, curve.press_depth_mm, "rig calibrate"
+        )
+        when = f"{time.strftime('%Y-%m-%d')}, {sum(curve.presses)} presses around one bead"
+        new = with_footprint(new, measured, when, target)
     if args.out:
         target.write_text(new, encoding="utf-8")
         print(f"wrote {target}")

@@ -329,6 +329,15 @@ def test_rig_calibrate_reports_the_detection_curve_of_its_presses(tmp_path, caps
     assert sum(int(n) for _, _, n in cells) == 2 * 5 * 5  # every press of the two patterns
     assert all(f == n for d, f, n in cells if float(d) <= 3.0)  # under the dome: always felt
     assert re.search(r"clear radius at 95 % detection [>= ]*\d+\.\d mm.*\(50 presses\)", out)
+    # written into the calibration: the live rig reports it to the policies (`Rig.footprint`)
+    from palpate.hardware.calibration import load_calibration
+
+    written = load_calibration(tmp_path / "c.toml").footprint
+    assert written is not None and written.source.startswith("rig calibrate (")
+    assert [
+        (f"{d:.1f}", str(f), str(n))
+        for d, f, n in zip(written.offsets_mm, written.felt, written.presses, strict=True)
+    ] == cells
 
 
 def test_rig_calibrate_shows_a_diff_and_applies_it_when_accepted(

@@ -281,3 +281,39 @@ def test_exploration_stops_once_the_expected_misclassified_area_is_small():
     never = Budget(prior=6, exploration=5, mapping=1, misclassified_stop_mm2=1e-9)
     result = run_episode(_rig(), RandomPolicy(), seed=0, settings=FAST, budget=never)
     assert result.phase_counts()["exploration"] == 5
+
+
+def test_the_rigs_footprint_reaches_every_planning_state_and_run_json(tmp_path):
+    from palpate.explore import SensorFootprint
+    from palpate.explore.method.footprint import Footprint
+    from palpate.explore.offline.replay import ReplayRig
+    from palpate.explore.runs.journal import RunDirectory
+
+    curve = SensorFootprint((0.0, 4.0, 8.0), (10, 6, 0), (10, 10, 10), 12.0, "bench")
+
+    class Measured(DiscRig):
+        def footprint(self):
+            return curve
+
+    seen = []
+
+    class Watching(RandomPolicy):
+        def choose(self, state):
+            seen.append(state.footprint)
+            return super().choose(state)
+
+    run_episode(
+        Measured(cluster_centres()),
+        Watching(),
+        seed=0,
+        budget=Budget(2, 1, 0),
+        settings=FAST,
+        run_dir=tmp_path / "run",
+    )
+    assert seen == [Footprint.of_sensor(curve)] * 3
+    run = RunDirectory.open(tmp_path / "run")
+    assert SensorFootprint.from_json(run.config["footprint"]) == curve
+    assert ReplayRig(tmp_path / "run").footprint() == curve  # a replay reports the recorded one
+    seen.clear()
+    run_episode(_rig(), Watching(), seed=0, budget=Budget(1, 0, 0), settings=FAST)
+    assert seen == [None]

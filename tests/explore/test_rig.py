@@ -3,6 +3,8 @@
 Also tests `explore.errors` (no test file of its own).
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ from palpate.explore import (
     Grid,
     GroundTruth,
     Rig,
+    SensorFootprint,
     Touch,
     Workspace,
     WorkspaceError,
@@ -170,3 +173,26 @@ def test_object_region_needs_a_real_area():
         ObjectRegion(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]), 1.0)
     with pytest.raises(DataError, match="three"):
         ObjectRegion(np.array([[0.0, 0.0], [1.0, 1.0]]), 1.0)
+
+
+def test_a_sensor_footprint_checks_its_counts_and_round_trips_through_json():
+    curve = SensorFootprint((0.0, 0.5, 1.0), (9, 8, 1), (10, 10, 10), 12, "bench")
+    assert curve.press_depth_mm == 12.0 and curve.felt == (9, 8, 1)
+    assert SensorFootprint.from_json(json.loads(json.dumps(curve.to_json()))) == curve
+    for bad, message in [
+        (((0.0, 1.0), (1,), (1, 1)), "one felt and one press count"),
+        (((1.0, 0.5), (1, 1), (1, 1)), "must increase"),
+        (((-1.0,), (1,), (1,)), "non-negative"),
+        (((0.0,), (2,), (1,)), "at most as many felt"),
+        (((0.0,), (0,), (0,)), "needs presses"),
+    ]:
+        with pytest.raises(DataError, match=message):
+            SensorFootprint(*bad, 12.0)
+    with pytest.raises(DataError, match="press_depth_mm"):
+        SensorFootprint((0.0,), (1,), (1,), 0.0)
+    with pytest.raises(DataError, match="malformed sensor footprint"):
+        SensorFootprint.from_json({"offsets_mm": [0.0]})
+
+
+def test_a_rig_reports_no_footprint_unless_it_has_one():
+    assert DiscRig(np.array([[50.0, 50.0]])).footprint() is None

@@ -3,10 +3,12 @@ import json
 import pytest
 
 from palpate.explore.errors import ConfigurationError
+from palpate.explore.rig import SensorFootprint
 from palpate.hardware.calibration import (
     default_calibration_path,
     load_calibration,
     parse_calibration,
+    with_footprint,
 )
 
 DEFAULT = default_calibration_path().read_text()
@@ -129,3 +131,40 @@ def test_bytes_that_are_not_utf8_name_the_file_and_line(tmp_path):
 def test_a_nul_in_a_path_is_a_configuration_error():
     error = _error(DEFAULT + '\n[depth]\nreplay_dir = "rec\\u0000orded"\n')
     assert error.key == "depth.replay_dir" and "NUL" in str(error)
+
+
+FOOTPRINT_TABLE = """
+[footprint]
+press_depth_mm = 12.0
+offsets_mm = [0.0, 1.0, 2.0]
+felt = [8, 7, 2]
+presses = [8, 8, 8]
+measured = "bench"
+"""
+
+
+def test_the_footprint_table_is_the_sensors_curve():
+    assert parse_calibration(DEFAULT).footprint is None  # optional
+    curve = parse_calibration(DEFAULT + FOOTPRINT_TABLE).footprint
+    assert curve == SensorFootprint((0.0, 1.0, 2.0), (8, 7, 2), (8, 8, 8), 12.0, curve.source)
+    assert curve.source == "rig calibrate (bench)"
+    more = _error(DEFAULT + FOOTPRINT_TABLE.replace("felt = [8, 7, 2]", "felt = [9, 7, 2]"))
+    assert more.key == "footprint" and "at most as many felt" in str(more)
+    deep = _error(DEFAULT + FOOTPRINT_TABLE.replace("= 12.0", "= 11.0"))
+    assert deep.key == "footprint.press_depth_mm" and "rig calibrate" in str(deep)
+    empty = _error(DEFAULT + FOOTPRINT_TABLE.replace("[0.0, 1.0, 2.0]", "[]"))
+    assert empty.key == "footprint.offsets_mm"
+
+
+def test_with_footprint_appends_the_table_then_replaces_it():
+    first = SensorFootprint((0.0, 1.0), (5, 1), (5, 5), 12.0)
+    written = with_footprint(DEFAULT, first, 'day "1"', "rig.toml")
+    assert written.startswith(DEFAULT.rstrip("\n"))  # the rest of the file as it was
+    assert parse_calibration(written).footprint.felt == (5, 1)
+    second = SensorFootprint((0.0, 1.0, 2.0), (5, 4, 0), (5, 5, 5), 12.0)
+    again = with_footprint(written, second, "day 2", "rig.toml")
+    assert again.count("\n[footprint]") == 1
+    parsed = parse_calibration(again).footprint
+    assert parsed.felt == (5, 4, 0) and parsed.source == "rig calibrate (day 2)"
+    with pytest.raises(ConfigurationError, match="press_depth_mm"):
+        with_footprint(DEFAULT, SensorFootprint((0.0,), (1,), (1,), 11.0), "x", "rig.toml")

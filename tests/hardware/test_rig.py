@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from palpate.explore.errors import ConfigurationError, RigError, WorkspaceError
-from palpate.explore.rig import Rig, Touch
+from palpate.explore.rig import Rig, SensorFootprint, Touch
 from palpate.hardware import CncRig
 from palpate.hardware.camera import Frame
 from palpate.hardware.emulator.board import RIG_DEFAULT_SETTINGS, Faults
@@ -268,6 +268,10 @@ def test_describe_artifacts_and_ground_truth(calibration):
         assert rig.ground_truth(grid).beads.any()
     with make_rig(calibration) as bare:
         assert bare.ground_truth(grid) is None
+        assert bare.footprint() is None  # not calibrated: the policies take their default
+    curve = SensorFootprint((0.0, 5.0), (4, 1), (4, 4), calibration.press.press_depth_mm)
+    with make_rig(dataclasses.replace(calibration, footprint=curve)) as measured:
+        assert measured.footprint() == curve
 
 
 def test_close_releases_everything_and_is_idempotent(calibration):

@@ -4,7 +4,14 @@ from pathlib import Path
 import pytest
 
 from palpate.explore import ConfigurationError
-from palpate.sim.params import FOOTPRINT_DEPTHS_MM, footprint_depths_mm, measured_footprint
+from palpate.explore.method.footprint import Footprint
+from palpate.sim.params import (
+    FOOTPRINT_DEPTHS_MM,
+    SensorParams,
+    footprint_depths_mm,
+    measured_footprint,
+    sensor_footprint,
+)
 
 RESULTS = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
 MEASURED = [("paper", d) for d in FOOTPRINT_DEPTHS_MM]
@@ -42,3 +49,19 @@ def test_each_calibration_has_its_footprint_and_the_reference_reaches_further():
         measured_footprint(9.0, "reference")
     with pytest.raises(ConfigurationError, match="unknown foam calibration"):
         measured_footprint(12.0, "wood")
+
+
+@pytest.mark.parametrize("calibration", ["paper", "reference"])
+def test_a_simulated_sensor_reports_its_calibrations_curve(calibration):
+    reported = sensor_footprint(SensorParams(calibration=calibration), 12.0)
+    assert reported is not None and calibration in reported.source
+    assert Footprint.of_sensor(reported) == measured_footprint(12.0, calibration)
+    # the depth pass's choices render the same relief: the curve holds for them
+    assert sensor_footprint(SensorParams(calibration=calibration, renderer="computed"), 12.0)
+
+
+def test_a_sensor_no_curve_was_measured_for_reports_none():
+    assert sensor_footprint(SensorParams(noise_mm=0.5), 12.0) is None
+    assert sensor_footprint(SensorParams(spread_mm=2.0), 12.0) is None
+    assert sensor_footprint(SensorParams(mount_dx_mm=1.0), 12.0) is None
+    assert sensor_footprint(SensorParams(), 11.5) is None

@@ -122,3 +122,10 @@ def test_run_episode_runs_on_the_simrig_unchanged():
     assert result.truth is not None
     labels = result.y.tolist()
     assert set(labels) <= {0, 1}
+
+
+def test_simrig_reports_its_sensors_footprint(rig):
+    from palpate.sim.params import sensor_footprint
+
+    assert rig.footprint() == sensor_footprint(SensorParams(), 12.0)
+    assert rig.footprint() is not None and "paper" in rig.footprint().source

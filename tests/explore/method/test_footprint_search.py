@@ -13,6 +13,7 @@ from palpate.explore.method.footprint_search import (
 from palpate.explore.method.search import SearchMapPolicy
 from palpate.explore.method.settings import Budget
 from palpate.explore.method.soft_coverage import SoftCoverage
+from palpate.explore.rig import SensorFootprint
 from palpate.sim.params import measured_footprint
 from tests.explore.analytic_rig import hole
 from tests.explore.method.test_search import PlateRig, _presses, _run
@@ -156,3 +157,66 @@ def test_cover_first_presses_every_tile_before_a_second_look():
     assert all(np.min(np.hypot(*(tiles - xy).T)) < 1e-6 for xy in chosen)
     assert sorted(nearest) == list(range(8))  # each tile once
     assert PolicySpec("search-footprint-cover").build().describe()["cover_first"] is True
+
+
+# ------------------------------------------------------------- the footprint travels with the rig
+
+# search-footprint's first 24 presses on `lone_heavy_set(7, 1, 4)["clusters-0"]`, rig seed 0,
+# policy seed 0, recorded before the footprint came from the rig (the paper calibration's curve
+# was then a copy in the method, `DEFAULT_FOOTPRINT`).
+PAPER_PRESSES = [
+    (14.0, 62.2), (167.0, 79.2), (158.5, 79.2), (184.0, 79.2), (201.0, 79.2), (175.5, 62.2),
+    (192.5, 62.2), (286.0, 11.2), (277.5, 11.2), (286.0, 28.2), (277.5, 28.2), (286.0, 45.2),
+    (269.0, 45.2), (286.0, 62.2), (269.0, 62.2), (286.0, 79.2), (82.0, 11.2), (73.5, 79.2),
+    (14.0, 11.2), (133.0, 11.2), (116.0, 11.2), (82.0, 45.2), (99.0, 53.7), (184.0, 11.2),
+]  # fmt: skip
+
+
+def _sim_episode(calibration, budget):
+    from palpate.explore.episode import run_episode
+    from palpate.explore.method.settings import EpisodeSettings
+    from palpate.sim import SensorParams, SimRig
+    from palpate.sim.families import lone_heavy_set
+
+    plate = lone_heavy_set(7, 1, 4)["clusters-0"]
+    policy = PolicySpec("search-footprint").build()
+    with SimRig(plate, seed=0, sensor=SensorParams(calibration=calibration)) as rig:
+        settings = EpisodeSettings(save_images=False)
+        result = run_episode(rig, policy, seed=0, budget=budget, settings=settings)
+    return result, policy.policy
+
+
+def test_under_the_paper_calibration_search_footprint_presses_as_before():
+    result, policy = _sim_episode("paper", Budget(8, 16, 0))
+    assert _presses(result).tolist() == [list(p) for p in PAPER_PRESSES]
+    assert policy.episode_footprint == DEFAULT_FOOTPRINT
+
+
+def test_under_the_reference_calibration_the_policy_gets_the_reference_curve():
+    _, policy = _sim_episode("reference", Budget(1, 0, 0))
+    reference = measured_footprint(12.0, "reference")
+    assert policy.episode_footprint == reference != DEFAULT_FOOTPRINT
+    assert policy.coverage.footprint == reference  # the clearing reads the reference curve
+    assert policy.describe()["footprint"] == "rig"
+
+
+def test_a_rig_without_a_footprint_gets_the_default_said_in_the_log(caplog):
+    policy = FootprintSearchPolicy()
+    with caplog.at_level("WARNING", logger="palpate.explore.method.footprint_search"):
+        _run(PlateRig([]), policy, Budget(2, 0, 0))
+    assert policy.episode_footprint is DEFAULT_FOOTPRINT
+    assert "reports no sensor footprint" in caplog.text
+
+
+def test_a_footprint_given_to_the_policy_wins_over_the_rigs():
+    class Reporting(PlateRig):
+        def footprint(self):
+            return SensorFootprint((0.0, 9.0), (10, 0), (10, 10), 12.0, "test")
+
+    reported = FootprintSearchPolicy()
+    _run(Reporting([]), reported, Budget(2, 0, 0))
+    assert reported.episode_footprint.offsets_mm == (0.0, 9.0)
+    given = FootprintSearchPolicy(footprint=NARROW)
+    _run(Reporting([]), given, Budget(2, 0, 0))
+    assert given.episode_footprint is NARROW
+    assert given.describe()["footprint_p_felt"] == [1.0, 1.0, 0.0]
