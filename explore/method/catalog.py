@@ -237,6 +237,15 @@ METHODS: dict[str, Method] = {
         lambda spec: FootprintSearchPolicy(cover_first=True, name=spec.key),
         fixed=True,
     ),
+    "search-footprint-paced": Method(
+        "search-footprint that searches on the cover's tiles first and keeps the raster's "
+        "guarantee at a pace (a tile whenever fewer than 0.875 x presses - 6 are pressed), "
+        "ordered by the search gain (tuned on tuning plates only, after the third set)",
+        lambda spec: FootprintSearchPolicy(
+            cover_first=True, cover_pace=0.875, cover_slack=6.0, name=spec.key
+        ),
+        fixed=True,
+    ),
     "raster": Method(
         "a lawn-mower raster at two hole pitches (17 mm), as a user would press by hand",
         lambda spec: RasterPolicy(name=spec.key),

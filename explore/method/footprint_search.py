@@ -117,6 +117,12 @@ class FootprintSearchPolicy(SearchMapPolicy):
             far-field value (False: the far-field value everywhere, the misses alone lower it).
         cover_first: Search only on the cover's tiles until each is pressed (every hole gets
             its first look, as `SearchMapPolicy` guarantees), the footprint's second looks after.
+        cover_pace: The raster's guarantee at a pace (0: off): while fewer of the cover's tiles
+            are pressed than ``cover_pace`` times the presses so far (this one included) less
+            ``cover_slack``, the press goes to the unpressed tile of the highest search gain,
+            before any mapping or second look (confirmations still come first). At 0.875 and
+            6 the 85 tiles of the paper's plate are all pressed by press 104 at the latest.
+        cover_slack: Presses the search may fall behind that pace (mapping a group found early).
     """
 
     footprint: Footprint | None = None
@@ -125,6 +131,8 @@ class FootprintSearchPolicy(SearchMapPolicy):
     inside_weight: float = 0.0
     prior_from_map: bool = True
     cover_first: bool = False
+    cover_pace: float = 0.0
+    cover_slack: float = 0.0
     name: str = "search-footprint"
     _episode_footprint: Footprint | None = field(default=None, init=False, repr=False)
 
@@ -138,6 +146,10 @@ class FootprintSearchPolicy(SearchMapPolicy):
             )
         if not (math.isfinite(self.inside_weight) and self.inside_weight >= 0):
             raise ConfigurationError(f"inside weight must be >= 0, got {self.inside_weight}")
+        if not (math.isfinite(self.cover_pace) and 0 <= self.cover_pace <= 1):
+            raise ConfigurationError(f"cover pace must lie in [0, 1], got {self.cover_pace}")
+        if not (math.isfinite(self.cover_slack) and self.cover_slack >= 0):
+            raise ConfigurationError(f"cover slack must be >= 0 presses, got {self.cover_slack}")
 
     def reset(self, workspace: Workspace, n_prior: int, rng: np.random.Generator) -> None:
         """Start a new episode (the footprint is taken at the first press)."""
@@ -211,6 +223,10 @@ class FootprintSearchPolicy(SearchMapPolicy):
         score = search_gain(felt, prior, coverage.miss, ~coverage.found)
         if self.cover_first and np.any(plan.tiles & fresh):
             score = np.where(plan.tiles, score, 0.0)  # the cover first: search-map's guarantee
+        if self._behind_the_pace(state, plan, fresh):
+            paced = np.where(plan.tiles & fresh, score, 0.0)
+            if np.any(paced > 0):  # the raster's guarantee: a tile now, the best one
+                return self._per_second(state, plan, paced)
         if self.map_weight > 0:
             frontier = self._boundary(coverage)
             score += self.map_weight * boundary_gain(
@@ -219,7 +235,16 @@ class FootprintSearchPolicy(SearchMapPolicy):
         if self.inside_weight > 0 and coverage.found.any():
             unfelt = ~coverage.found & ~coverage.cleared
             score += self.inside_weight * (felt @ np.where(unfelt, joined, 0.0))
-        score = score * fresh
+        return self._per_second(state, plan, score * fresh)
+
+    def _behind_the_pace(self, state: PlanningState, plan: _Plan, fresh: np.ndarray) -> bool:
+        """Whether fewer tiles are pressed than the pace asks of the next press (`cover_pace`)."""
+        if self.cover_pace <= 0 or not np.any(plan.tiles & fresh):
+            return False
+        pressed = int(np.count_nonzero(plan.tiles & ~fresh))
+        return pressed < self.cover_pace * (state.presses.shape[0] + 1) - self.cover_slack
+
+    def _per_second(self, state: PlanningState, plan: _Plan, score: np.ndarray) -> np.ndarray:
         if self.per_second and state.presses.shape[0]:
             leg = np.hypot(*(plan.options - state.presses[-1]).T)
             score = score / self.time_model.press_time_s(leg)
@@ -234,6 +259,11 @@ class FootprintSearchPolicy(SearchMapPolicy):
             "inside_weight": self.inside_weight,
             "prior_from_map": self.prior_from_map,
             "cover_first": self.cover_first,
+            **(
+                {"cover_pace": self.cover_pace, "cover_slack": self.cover_slack}
+                if self.cover_pace > 0
+                else {}  # a run recorded before the pace existed still resumes
+            ),
             **self._footprint_description(),
         }
 

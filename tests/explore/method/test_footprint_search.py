@@ -220,3 +220,29 @@ def test_a_footprint_given_to_the_policy_wins_over_the_rigs():
     _run(Reporting([]), given, Budget(2, 0, 0))
     assert given.episode_footprint is NARROW
     assert given.describe()["footprint_p_felt"] == [1.0, 1.0, 0.0]
+
+
+def test_the_pace_presses_a_tile_whenever_the_search_falls_behind():
+    # Two beads side by side: mapping them would outbid the search; at pace 1 no press may.
+    beads = [hole(1, 2), hole(1, 3)]
+    paced = FootprintSearchPolicy(cover_pace=1.0, confirm=False)
+    result = _run(PlateRig(beads), paced, Budget(4, 6, 0))
+    plan = paced._plan
+    tiles = plan.options[plan.tiles]
+    presses = _presses(result)
+    at_tile = [np.min(np.hypot(*(tiles - p).T)) < 0.5 for p in presses]
+    assert all(at_tile[: len(tiles)])  # the cover's 8 tiles first, ordered by the search gain
+    free = FootprintSearchPolicy(confirm=False)
+    loose = _presses(_run(PlateRig(beads), free, Budget(4, 6, 0)))
+    assert not all(np.min(np.hypot(*(tiles - p).T)) < 0.5 for p in loose[:8])
+    with pytest.raises(ConfigurationError, match="cover pace"):
+        FootprintSearchPolicy(cover_pace=1.5)
+    with pytest.raises(ConfigurationError, match="cover slack"):
+        FootprintSearchPolicy(cover_slack=-1.0)
+    assert "cover_pace" not in FootprintSearchPolicy().describe()
+    assert (
+        METHODS["search-footprint-paced"]
+        .make(PolicySpec("search-footprint-paced"))
+        .describe()["cover_pace"]
+        == 0.875
+    )

@@ -1,0 +1,183 @@
+"""Groups found and lone beads on tuning plates: search-footprint variants against the raster.
+
+The third held-out set's make-up (`lone_heavy_set`: one plate of every family, four single and
+four sparse) drawn from tuning seeds only, each policy in its own sweep, then won / tied / lost
+with Wilcoxon p against the raster and `search-footprint`, and the lone-bead plates' episodes.
+
+    python benchmarks/groups_tuning.py --policies raster,search-footprint [--plate-seeds 7,1729]
+    python benchmarks/groups_tuning.py --report --policies raster,search-footprint,NAME
+
+``--empty-seeds N`` also runs the empty plate over N seeds (false groups). Held-out seeds are
+refused. `TUNING_SEEDS` lists the plate seeds drawn for this (1729 was new: no plate of it had
+been drawn before).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from common import ROOT, commit
+
+from palpate.explore.method.catalog import PolicySpec
+from palpate.explore.method.settings import Budget, EpisodeSettings
+from palpate.explore.sweeps.bounds import presses_to
+from palpate.explore.sweeps.compare import at_mark, compare
+from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+from palpate.explore.sweeps.reading import load_sweep
+from palpate.explore.sweeps.summaries import SweepResult
+from palpate.sim import sim_rig
+from palpate.sim.families import (
+    NEW_HELDOUT_SEED,
+    THIRD_HELDOUT_SEED,
+    family_set,
+    lone_heavy_set,
+)
+
+# Plate seeds of this tuning: 7 (a tuning seed since round 3) and 1729 (drawn for it).
+TUNING_SEEDS = (7, 1729)
+HELD_OUT = (NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED)
+MARKS = (8, 16, 32, 64)
+BUDGET = Budget(8, 16, 80)  # the third held-out set's
+OUT = ROOT / "runs" / "groups-tuning"
+RESULTS = ROOT / "benchmarks" / "results" / "groups-tuning.json"
+
+
+def plates(seed: int) -> dict[str, str]:
+    """The tuning plates of a plate seed, named ``FAMILY-I.tSEED`` (no empty plate)."""
+    if seed in HELD_OUT:
+        raise SystemExit(f"seed {seed} is a held-out set's: not for tuning")
+    drawn = lone_heavy_set(seed, 1, 4)
+    return {f"{n}.t{seed}": c.to_text() for n, c in drawn.items() if not n.startswith("empty")}
+
+
+def family(configuration: str) -> str:
+    """``sparse-2.t7`` -> ``sparse``."""
+    return configuration.split(".")[0].rpartition("-")[0]
+
+
+def run(policies: Sequence[str], seeds: Sequence[int], rig_seeds: int, empty: int) -> None:
+    """Every policy on every plate seed's plates (one sweep per policy and seed), then empty."""
+    settings = EpisodeSettings(save_images=False)
+    for seed in seeds:
+        for policy in policies:
+            plan = SweepPlan(plates(seed), [PolicySpec(policy)], range(rig_seeds), BUDGET, settings)
+            run_sweep(plan, OUT / f"t{seed}" / policy, sim_rig, engine="inline")
+    if empty:
+        blank = {"empty": family_set(1, 1, ("empty",))["empty-0"].to_text()}
+        for policy in policies:
+            plan = SweepPlan(blank, [PolicySpec(policy)], range(empty), BUDGET, settings)
+            run_sweep(plan, OUT / "empty" / policy, sim_rig, engine="inline")
+
+
+def gathered(policies: Sequence[str], seeds: Sequence[int], where: str = "") -> SweepResult:
+    """The finished episodes of the policies on the plate seeds (or ``where``: ``empty``)."""
+    summaries = []
+    for directory in [OUT / where] if where else [OUT / f"t{s}" for s in seeds]:
+        for policy in policies:
+            if (directory / policy).is_dir():
+                summaries += load_sweep(directory / policy).summaries
+    return SweepResult(OUT, summaries)
+
+
+def paired_lines(result: SweepResult, policy: str, against: str) -> list[str]:
+    """Won / tied / lost, mean difference and Wilcoxon p of AP and groups found at the marks."""
+    lines = []
+    for metric, label in (("ap_clusters", "AP"), ("recall_groups", "groups found")):
+        cells = []
+        for k in MARKS:
+            c = compare(result, policy, against, metric, k)
+            lost = c.pairs - c.won - c.tied
+            cells.append(f"{c.won}/{c.tied}/{lost}, {c.mean_difference:+.3f}, p={c.p_value:.2g}")
+        lines.append(f"| {policy} vs {against} | {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def lone_lines(result: SweepResult, policies: Sequence[str]) -> list[str]:
+    """Single and sparse plates: episodes where the map found every bead, median presses."""
+    lines = []
+    for fam in ("single", "sparse"):
+        for policy in policies:
+            rows = [s for s in result.summaries if s.policy == policy and family(s.configuration)]
+            rows = [s for s in rows if family(s.configuration) == fam and s.groups]
+            counted = [presses_to(s, "recall_groups", 1.0) for s in rows]
+            got = [c for c in counted if c is not None]
+            median = float(np.median([c if c is not None else math.inf for c in counted]))
+            lines.append(f"| {fam} | {policy} | {len(got)}/{len(rows)} | {median:g} |")
+    return lines
+
+
+def means(result: SweepResult, policies: Sequence[str]) -> list[str]:
+    """Mean AP and groups found at the marks per policy."""
+    lines = []
+    for policy in policies:
+        rows = [s for s in result.summaries if s.policy == policy]
+        ap = [np.nanmean([at_mark(s, "ap_clusters", k) for s in rows]) for k in MARKS]
+        grouped = [s for s in rows if s.groups]
+        groups = [np.nanmean([at_mark(s, "recall_groups", k) for s in grouped]) for k in MARKS]
+        cells = [f"{v:.3f}" for v in ap] + [f"{v:.2f}" for v in groups]
+        lines.append(f"| {policy} | {len(rows)} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def report(policies: Sequence[str], seeds: Sequence[int]) -> list[str]:
+    """The tables, as Markdown lines."""
+    result = gathered(policies, seeds)
+    marks = " | ".join(f"+{k}" for k in MARKS)
+    lines = [
+        f"commit `{commit()}`; plate seeds {', '.join(map(str, seeds))} (`lone_heavy_set(seed, "
+        f"1, 4)`, no empty plate), budget {BUDGET.prior} + {BUDGET.exploration} + "
+        f"{BUDGET.mapping}",
+        "",
+        f"| policy | episodes | AP {marks} | groups {marks} |",
+        "|---|---|" + "---|" * 2 * len(MARKS),
+        *means(result, policies),
+        "",
+        f"| pair | metric | {marks} (won/tied/lost, mean difference, Wilcoxon p) |",
+        "|---|---|" + "---|" * len(MARKS),
+    ]
+    for against in ("raster", "search-footprint"):
+        for policy in policies:
+            if policy not in (against, "raster"):
+                lines += paired_lines(result, policy, against)
+    lines += [
+        "",
+        "| family | policy | episodes where the map found every bead | median presses |",
+        "|---|---|---|---|",
+        *lone_lines(result, policies),
+    ]
+    empty = gathered(policies, seeds, "empty")
+    if empty.summaries:
+        lines += ["", "| policy | empty plate: false group at the end |", "|---|---|"]
+        for policy in policies:
+            areas = [at_mark(s, "fp_area_mm2", None) for s in empty.summaries if s.policy == policy]
+            if areas:
+                lines.append(f"| {policy} | {sum(a > 0 for a in areas)}/{len(areas)} |")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policies", default="raster,search-footprint")
+    parser.add_argument("--plate-seeds", default=",".join(map(str, TUNING_SEEDS)))
+    parser.add_argument("--seeds", type=int, default=3, help="rig noise seeds per plate")
+    parser.add_argument("--empty-seeds", type=int, default=0)
+    parser.add_argument("--report", action="store_true", help="tables of finished episodes only")
+    args = parser.parse_args()
+    policies = args.policies.split(",")
+    seeds = [int(s) for s in args.plate_seeds.split(",")]
+    for seed in seeds:
+        plates(seed)  # refuses a held-out seed before anything runs
+    if not args.report:
+        run(policies, seeds, args.seeds, args.empty_seeds)
+    lines = report(policies, seeds)
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps({"commit": commit(), "markdown": lines}, indent=2) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
