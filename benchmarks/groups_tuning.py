@@ -28,7 +28,7 @@ from palpate.explore.sweeps.bounds import presses_to
 from palpate.explore.sweeps.compare import at_mark, compare
 from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
 from palpate.explore.sweeps.reading import load_sweep
-from palpate.explore.sweeps.summaries import SweepResult
+from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 from palpate.sim import sim_rig
 from palpate.sim.families import (
     NEW_HELDOUT_SEED,
@@ -36,6 +36,7 @@ from palpate.sim.families import (
     family_set,
     lone_heavy_set,
 )
+from palpate.sim.plate import PlateGeometry
 
 # Plate seeds of this tuning: 7 (a tuning seed since round 3) and 1729 (drawn for it).
 TUNING_SEEDS = (7, 1729)
@@ -44,6 +45,10 @@ MARKS = (8, 16, 32, 64)
 BUDGET = Budget(8, 16, 80)  # the third held-out set's
 OUT = ROOT / "runs" / "groups-tuning"
 RESULTS = ROOT / "benchmarks" / "results" / "groups-tuning.json"
+HOLES = np.asarray(PlateGeometry().object_region().sites)
+# A press this close to a hole feels a bead there 78 % of the time or more (the squares' centres
+# are 6.01 mm from their holes; the raster's rows sit 0.2 mm off them).
+REACHED_MM = 6.25
 
 
 def plates(seed: int) -> dict[str, str]:
@@ -96,17 +101,30 @@ def paired_lines(result: SweepResult, policy: str, against: str) -> list[str]:
     return lines
 
 
+def unreached(summary: EpisodeSummary) -> int | None:
+    """Holes no press of the episode came within `REACHED_MM` of (None: steps not found)."""
+    seed = summary.configuration.rpartition(".t")[2]
+    steps = OUT / f"t{seed}" / summary.policy / "episodes" / summary.key / "steps.jsonl"
+    if not steps.is_file():
+        return None
+    presses = np.array([(r["x"], r["y"]) for r in map(json.loads, steps.open())])
+    d = np.hypot(*(HOLES[:, None, :] - presses[None, :, :]).transpose(2, 0, 1))
+    return int(np.count_nonzero(d.min(axis=1) > REACHED_MM))
+
+
 def lone_lines(result: SweepResult, policies: Sequence[str]) -> list[str]:
     """Single and sparse plates: episodes where the map found every bead, median presses."""
     lines = []
     for fam in ("single", "sparse"):
         for policy in policies:
-            rows = [s for s in result.summaries if s.policy == policy and family(s.configuration)]
+            rows = [s for s in result.summaries if s.policy == policy]
             rows = [s for s in rows if family(s.configuration) == fam and s.groups]
             counted = [presses_to(s, "recall_groups", 1.0) for s in rows]
             got = [c for c in counted if c is not None]
             median = float(np.median([c if c is not None else math.inf for c in counted]))
-            lines.append(f"| {fam} | {policy} | {len(got)}/{len(rows)} | {median:g} |")
+            holes = [h for h in map(unreached, rows) if h is not None]
+            left = f"{np.median(holes):g} ({max(holes)})" if holes else "-"
+            lines.append(f"| {fam} | {policy} | {len(got)}/{len(rows)} | {median:g} | {left} |")
     return lines
 
 
@@ -145,8 +163,10 @@ def report(policies: Sequence[str], seeds: Sequence[int]) -> list[str]:
                 lines += paired_lines(result, policy, against)
     lines += [
         "",
-        "| family | policy | episodes where the map found every bead | median presses |",
-        "|---|---|---|---|",
+        "| family | policy | episodes where the map found every bead | median presses "
+        f"(never: inf) | holes no press came within {REACHED_MM:g} mm of at the end, median "
+        "(most) |",
+        "|---|---|---|---|---|",
         *lone_lines(result, policies),
     ]
     empty = gathered(policies, seeds, "empty")

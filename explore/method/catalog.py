@@ -246,6 +246,13 @@ METHODS: dict[str, Method] = {
         ),
         fixed=True,
     ),
+    "search-footprint-release": Method(
+        "search-footprint with a lower worth of mapping (map_weight 0.15): a found group's "
+        "boundary waits until fresh ground pays less, so presses go to the search sooner "
+        "(tuned on tuning plates only, after the third set)",
+        lambda spec: FootprintSearchPolicy(map_weight=0.15, name=spec.key),
+        fixed=True,
+    ),
     "raster": Method(
         "a lawn-mower raster at two hole pitches (17 mm), as a user would press by hand",
         lambda spec: RasterPolicy(name=spec.key),
