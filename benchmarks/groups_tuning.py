@@ -18,9 +18,10 @@ import argparse
 import json
 import math
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
-from common import ROOT, commit
+from common import ROOT, commit, publish
 
 from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.settings import Budget, EpisodeSettings
@@ -28,15 +29,15 @@ from palpate.explore.sweeps.bounds import presses_to
 from palpate.explore.sweeps.compare import at_mark, compare
 from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
 from palpate.explore.sweeps.reading import load_sweep
-from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
-from palpate.sim import sim_rig
+from palpate.explore.sweeps.summaries import EpisodeSpec, EpisodeSummary, SweepResult
+from palpate.sim import SimRig, sim_rig
 from palpate.sim.families import (
     NEW_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
     family_set,
     lone_heavy_set,
 )
-from palpate.sim.plate import PlateGeometry
+from palpate.sim.plate import BeadConfiguration, PlateGeometry
 
 # Plate seeds of this tuning: 7 (a tuning seed since round 3) and 1729 (drawn for it).
 TUNING_SEEDS = (7, 1729)
@@ -49,6 +50,8 @@ HOLES = np.asarray(PlateGeometry().object_region().sites)
 # A press this close to a hole feels a bead there 78 % of the time or more (the squares' centres
 # are 6.01 mm from their holes; the raster's rows sit 0.2 mm off them).
 REACHED_MM = 6.25
+# The deeper press of ``--deep``: its footprint feels a bead 6 mm off 95 times in 96 (12 mm: 75).
+DEEP_MM = 12.5
 
 
 def plates(seed: int) -> dict[str, str]:
@@ -64,13 +67,28 @@ def family(configuration: str) -> str:
     return configuration.split(".")[0].rpartition("-")[0]
 
 
-def run(policies: Sequence[str], seeds: Sequence[int], rig_seeds: int, empty: int) -> None:
-    """Every policy on every plate seed's plates (one sweep per policy and seed), then empty."""
+def deep_rig(spec: EpisodeSpec) -> SimRig:
+    """The simulated rig pressing `DEEP_MM` deep (its footprint follows: `Rig.footprint`)."""
+    plate = PlateGeometry(press_depth_mm=DEEP_MM)
+    return SimRig(BeadConfiguration.parse(spec.plate), seed=spec.seed, plate=plate)
+
+
+def run(
+    policies: Sequence[str], seeds: Sequence[int], rig_seeds: int, empty: int, deep: bool = False
+) -> None:
+    """Every policy on every plate seed's plates (one sweep per policy and seed), then empty.
+
+    ``deep``: the lone-bead plates only, pressed `DEEP_MM` deep, into ``tSEED-deep``.
+    """
     settings = EpisodeSettings(save_images=False)
     for seed in seeds:
+        texts = plates(seed)
+        if deep:
+            texts = {n: t for n, t in texts.items() if family(n) in ("single", "sparse")}
         for policy in policies:
-            plan = SweepPlan(plates(seed), [PolicySpec(policy)], range(rig_seeds), BUDGET, settings)
-            run_sweep(plan, OUT / f"t{seed}" / policy, sim_rig, engine="inline")
+            plan = SweepPlan(texts, [PolicySpec(policy)], range(rig_seeds), BUDGET, settings)
+            where = OUT / f"t{seed}{'-deep' if deep else ''}" / policy
+            run_sweep(plan, where, deep_rig if deep else sim_rig, engine="inline")
     if empty:
         blank = {"empty": family_set(1, 1, ("empty",))["empty-0"].to_text()}
         for policy in policies:
@@ -78,10 +96,12 @@ def run(policies: Sequence[str], seeds: Sequence[int], rig_seeds: int, empty: in
             run_sweep(plan, OUT / "empty" / policy, sim_rig, engine="inline")
 
 
-def gathered(policies: Sequence[str], seeds: Sequence[int], where: str = "") -> SweepResult:
+def gathered(
+    policies: Sequence[str], seeds: Sequence[int], where: str = "", suffix: str = ""
+) -> SweepResult:
     """The finished episodes of the policies on the plate seeds (or ``where``: ``empty``)."""
     summaries = []
-    for directory in [OUT / where] if where else [OUT / f"t{s}" for s in seeds]:
+    for directory in [OUT / where] if where else [OUT / f"t{s}{suffix}" for s in seeds]:
         for policy in policies:
             if (directory / policy).is_dir():
                 summaries += load_sweep(directory / policy).summaries
@@ -101,10 +121,10 @@ def paired_lines(result: SweepResult, policy: str, against: str) -> list[str]:
     return lines
 
 
-def unreached(summary: EpisodeSummary) -> int | None:
+def unreached(summary: EpisodeSummary, suffix: str = "") -> int | None:
     """Holes no press of the episode came within `REACHED_MM` of (None: steps not found)."""
     seed = summary.configuration.rpartition(".t")[2]
-    steps = OUT / f"t{seed}" / summary.policy / "episodes" / summary.key / "steps.jsonl"
+    steps = OUT / f"t{seed}{suffix}" / summary.policy / "episodes" / summary.key / "steps.jsonl"
     if not steps.is_file():
         return None
     presses = np.array([(r["x"], r["y"]) for r in map(json.loads, steps.open())])
@@ -112,7 +132,7 @@ def unreached(summary: EpisodeSummary) -> int | None:
     return int(np.count_nonzero(d.min(axis=1) > REACHED_MM))
 
 
-def lone_lines(result: SweepResult, policies: Sequence[str]) -> list[str]:
+def lone_lines(result: SweepResult, policies: Sequence[str], suffix: str = "") -> list[str]:
     """Single and sparse plates: episodes where the map found every bead, median presses."""
     lines = []
     for fam in ("single", "sparse"):
@@ -122,7 +142,7 @@ def lone_lines(result: SweepResult, policies: Sequence[str]) -> list[str]:
             counted = [presses_to(s, "recall_groups", 1.0) for s in rows]
             got = [c for c in counted if c is not None]
             median = float(np.median([c if c is not None else math.inf for c in counted]))
-            holes = [h for h in map(unreached, rows) if h is not None]
+            holes = [h for s in rows if (h := unreached(s, suffix)) is not None]
             left = f"{np.median(holes):g} ({max(holes)})" if holes else "-"
             lines.append(f"| {fam} | {policy} | {len(got)}/{len(rows)} | {median:g} | {left} |")
     return lines
@@ -146,9 +166,11 @@ def report(policies: Sequence[str], seeds: Sequence[int]) -> list[str]:
     result = gathered(policies, seeds)
     marks = " | ".join(f"+{k}" for k in MARKS)
     lines = [
-        f"commit `{commit()}`; plate seeds {', '.join(map(str, seeds))} (`lone_heavy_set(seed, "
-        f"1, 4)`, no empty plate), budget {BUDGET.prior} + {BUDGET.exploration} + "
-        f"{BUDGET.mapping}",
+        f"Written by `benchmarks/groups_tuning.py` at commit `{commit()}`: plate seeds "
+        f"{', '.join(map(str, seeds))} (`lone_heavy_set(seed, 1, 4)`: one plate of each family, "
+        f"four single and four sparse; no empty plate) x rig seeds 0-2, budget {BUDGET.prior} + "
+        f"{BUDGET.exploration} + {BUDGET.mapping} (the third held-out set's); "
+        f"{sum(s.wall_s for s in result.summaries) / 60:.0f} min of episode time, one process.",
         "",
         f"| policy | episodes | AP {marks} | groups {marks} |",
         "|---|---|" + "---|" * 2 * len(MARKS),
@@ -169,6 +191,17 @@ def report(policies: Sequence[str], seeds: Sequence[int]) -> list[str]:
         "|---|---|---|---|---|",
         *lone_lines(result, policies),
     ]
+    deep = gathered(policies, seeds, suffix="-deep")
+    if deep.summaries:
+        lines += [
+            "",
+            f"The same single and sparse plates pressed {DEEP_MM:g} mm deep (`--deep`):",
+            "",
+            "| family | policy | episodes where the map found every bead | median presses "
+            "(never: inf) | holes no press came within 6.25 mm of at the end |",
+            "|---|---|---|---|---|",
+            *lone_lines(deep, policies, "-deep"),
+        ]
     empty = gathered(policies, seeds, "empty")
     if empty.summaries:
         lines += ["", "| policy | empty plate: false group at the end |", "|---|---|"]
@@ -185,18 +218,24 @@ def main() -> None:
     parser.add_argument("--plate-seeds", default=",".join(map(str, TUNING_SEEDS)))
     parser.add_argument("--seeds", type=int, default=3, help="rig noise seeds per plate")
     parser.add_argument("--empty-seeds", type=int, default=0)
+    parser.add_argument("--deep", action="store_true", help=f"lone plates, {DEEP_MM:g} mm deep")
     parser.add_argument("--report", action="store_true", help="tables of finished episodes only")
+    parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
     args = parser.parse_args()
     policies = args.policies.split(",")
     seeds = [int(s) for s in args.plate_seeds.split(",")]
     for seed in seeds:
         plates(seed)  # refuses a held-out seed before anything runs
     if not args.report:
-        run(policies, seeds, args.seeds, args.empty_seeds)
+        run(policies, seeds, args.seeds, args.empty_seeds, args.deep)
     lines = report(policies, seeds)
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps({"commit": commit(), "markdown": lines}, indent=2) + "\n")
-    print("\n".join(lines))
+    publish(
+        RESULTS,
+        {"commit": commit(), "plate_seeds": seeds, "policies": policies, "markdown": lines},
+        args.markdown,
+        lines,
+        "benchmarks/groups_tuning.py",
+    )
 
 
 if __name__ == "__main__":
