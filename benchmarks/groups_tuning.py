@@ -139,6 +139,8 @@ def lone_lines(result: SweepResult, policies: Sequence[str], suffix: str = "") -
         for policy in policies:
             rows = [s for s in result.summaries if s.policy == policy]
             rows = [s for s in rows if family(s.configuration) == fam and s.groups]
+            if not rows:
+                continue
             counted = [presses_to(s, "recall_groups", 1.0) for s in rows]
             got = [c for c in counted if c is not None]
             median = float(np.median([c if c is not None else math.inf for c in counted]))

@@ -173,3 +173,14 @@ def test_heldout_stages_run_the_first_methods_and_the_best_alone_on_the_empty_pl
     assert single == [("", methods, ["b"])]  # the fresh set's run, as it was
     assert heldout.SETS["new"].seed != heldout.SETS["third"].seed
     assert heldout.SETS["new"].script == "benchmarks/heldout.py"  # its block stays where it was
+
+
+def test_groups_tuning_draws_tuning_plates_and_refuses_held_out_seeds(monkeypatch):
+    tuning = _load("groups_tuning", monkeypatch)
+    plates = tuning.plates(7)
+    families = [tuning.family(name) for name in plates]
+    assert len(plates) == 16 and families.count("sparse") == families.count("single") == 4
+    assert "empty" not in families
+    for seed in (14142, 61803):
+        with pytest.raises(SystemExit, match="held-out"):
+            tuning.plates(seed)
