@@ -93,7 +93,8 @@ def run(
         blank = {"empty": family_set(1, 1, ("empty",))["empty-0"].to_text()}
         for policy in policies:
             plan = SweepPlan(blank, [PolicySpec(policy)], range(empty), BUDGET, settings)
-            run_sweep(plan, OUT / "empty" / policy, sim_rig, engine="inline")
+            where = OUT / f"empty{'-deep' if deep else ''}" / policy
+            run_sweep(plan, where, deep_rig if deep else sim_rig, engine="inline")
 
 
 def gathered(
@@ -204,9 +205,11 @@ def report(policies: Sequence[str], seeds: Sequence[int]) -> list[str]:
             "|---|---|---|---|---|",
             *lone_lines(deep, policies, "-deep"),
         ]
-    empty = gathered(policies, seeds, "empty")
-    if empty.summaries:
-        lines += ["", "| policy | empty plate: false group at the end |", "|---|---|"]
+    for where, label in (("empty", "12 mm"), ("empty-deep", f"{DEEP_MM:g} mm deep")):
+        empty = gathered(policies, seeds, where)
+        if not empty.summaries:
+            continue
+        lines += ["", f"| policy | empty plate, {label}: false group at the end |", "|---|---|"]
         for policy in policies:
             areas = [at_mark(s, "fp_area_mm2", None) for s in empty.summaries if s.policy == policy]
             if areas:
