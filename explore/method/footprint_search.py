@@ -7,8 +7,9 @@ found group is also pressed across its likely inside, as the raster's rows run a
 
 from __future__ import annotations
 
+import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -24,12 +25,17 @@ from palpate.explore.method.search import (
     _unpressed,
 )
 from palpate.explore.method.soft_coverage import SoftCoverage, posterior_presence
+from palpate.explore.rig import Workspace
 
 __all__ = ["DEFAULT_FOOTPRINT", "FootprintSearchPolicy", "boundary_gain", "search_gain"]
 
-# The default sensor's footprint at its 12 mm press (benchmarks/footprint.py, 96 presses an
-# offset, 0-10 mm in 0.5 mm steps). The method may not import the testbed; a test keeps this
-# equal to `palpate.sim.params.measured_footprint(12.0)`.
+log = logging.getLogger(__name__)
+
+# The footprint a policy falls back on when the rig reports none (`Rig.footprint` is None: a
+# live rig that `rig calibrate` has not measured, a rig of one's own): the testbed's `paper`
+# calibration at its 12 mm press (benchmarks/footprint.py, 96 presses an offset, 0-10 mm in
+# 0.5 mm steps). The method may not import the testbed; a test keeps this equal to
+# `palpate.sim.params.measured_footprint(12.0)`.
 DEFAULT_FOOTPRINT = Footprint.from_counts(
     [0.5 * k for k in range(21)],
     (96, 96, 96, 95, 96, 96, 96, 96, 95, 94, 92, 86, 75, 58, 41, 19, 12, 0, 0, 0, 0),
@@ -99,7 +105,9 @@ class FootprintSearchPolicy(SearchMapPolicy):
       press across a found block's inside, where the boundary terms press its edge hole by hole.
 
     Attributes:
-        footprint: The sensor's measured footprint at the rig's press depth.
+        footprint: The sensor's measured footprint at the rig's press depth; None (the
+            default): the one the rig reports (`PlanningState.footprint`, from `Rig.footprint`),
+            or `DEFAULT_FOOTPRINT` when it reports none (logged as a warning).
         residual: Miss chance at which a site counts as ruled out for the search.
         boundary_residual: Miss chance at which a found group's boundary site counts as
             resolved: the stopping rule (a group is mapped once each boundary site is felt or
@@ -109,15 +117,24 @@ class FootprintSearchPolicy(SearchMapPolicy):
             far-field value (False: the far-field value everywhere, the misses alone lower it).
         cover_first: Search only on the cover's tiles until each is pressed (every hole gets
             its first look, as `SearchMapPolicy` guarantees), the footprint's second looks after.
+        cover_pace: The raster's guarantee at a pace (0: off): while fewer of the cover's tiles
+            are pressed than ``cover_pace`` times the presses so far (this one included) less
+            ``cover_slack``, the press goes to the unpressed tile of the highest search gain,
+            before any mapping or second look (confirmations still come first). At 0.875 and
+            6 the 85 tiles of the paper's plate are all pressed by press 104 at the latest.
+        cover_slack: Presses the search may fall behind that pace (mapping a group found early).
     """
 
-    footprint: Footprint = DEFAULT_FOOTPRINT
+    footprint: Footprint | None = None
     residual: float = 0.05
     boundary_residual: float = 0.25
     inside_weight: float = 0.0
     prior_from_map: bool = True
     cover_first: bool = False
+    cover_pace: float = 0.0
+    cover_slack: float = 0.0
     name: str = "search-footprint"
+    _episode_footprint: Footprint | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -129,11 +146,41 @@ class FootprintSearchPolicy(SearchMapPolicy):
             )
         if not (math.isfinite(self.inside_weight) and self.inside_weight >= 0):
             raise ConfigurationError(f"inside weight must be >= 0, got {self.inside_weight}")
+        if not (math.isfinite(self.cover_pace) and 0 <= self.cover_pace <= 1):
+            raise ConfigurationError(f"cover pace must lie in [0, 1], got {self.cover_pace}")
+        if not (math.isfinite(self.cover_slack) and self.cover_slack >= 0):
+            raise ConfigurationError(f"cover slack must be >= 0 presses, got {self.cover_slack}")
+
+    def reset(self, workspace: Workspace, n_prior: int, rng: np.random.Generator) -> None:
+        """Start a new episode (the footprint is taken at the first press)."""
+        super().reset(workspace, n_prior, rng)
+        self._episode_footprint = None
+
+    @property
+    def episode_footprint(self) -> Footprint | None:
+        """The footprint this episode presses with (None before its first press)."""
+        return self._episode_footprint
+
+    def _footprint_for(self, state: PlanningState) -> Footprint:
+        """The given footprint, else the rig's, else `DEFAULT_FOOTPRINT` (said in the log)."""
+        if self.footprint is not None:
+            return self.footprint
+        if state.footprint is not None:
+            return state.footprint
+        log.warning(
+            "%s: the rig reports no sensor footprint; using the default (the testbed's paper "
+            "calibration at a 12 mm press). Measure it with `palpate rig calibrate`.",
+            self.name,
+        )
+        return DEFAULT_FOOTPRINT
 
     def _coverage_of(self, sites: np.ndarray) -> Coverage:
-        return SoftCoverage(sites, self.clear_radius_mm, self.footprint, self.residual)
+        assert self._episode_footprint is not None  # taken in _setup, before the layout
+        return SoftCoverage(sites, self.clear_radius_mm, self._episode_footprint, self.residual)
 
     def _setup(self, state: PlanningState) -> _Plan:
+        if self._plan is None:
+            self._episode_footprint = self._footprint_for(state)
         plan = super()._setup(state)
         if plan.felt is None:  # just laid out
             coverage = plan.tracker.coverage
@@ -176,6 +223,10 @@ class FootprintSearchPolicy(SearchMapPolicy):
         score = search_gain(felt, prior, coverage.miss, ~coverage.found)
         if self.cover_first and np.any(plan.tiles & fresh):
             score = np.where(plan.tiles, score, 0.0)  # the cover first: search-map's guarantee
+        if self._behind_the_pace(state, plan, fresh):
+            paced = np.where(plan.tiles & fresh, score, 0.0)
+            if np.any(paced > 0):  # the raster's guarantee: a tile now, the best one
+                return self._per_second(state, plan, paced)
         if self.map_weight > 0:
             frontier = self._boundary(coverage)
             score += self.map_weight * boundary_gain(
@@ -184,7 +235,16 @@ class FootprintSearchPolicy(SearchMapPolicy):
         if self.inside_weight > 0 and coverage.found.any():
             unfelt = ~coverage.found & ~coverage.cleared
             score += self.inside_weight * (felt @ np.where(unfelt, joined, 0.0))
-        score = score * fresh
+        return self._per_second(state, plan, score * fresh)
+
+    def _behind_the_pace(self, state: PlanningState, plan: _Plan, fresh: np.ndarray) -> bool:
+        """Whether fewer tiles are pressed than the pace asks of the next press (`cover_pace`)."""
+        if self.cover_pace <= 0 or not np.any(plan.tiles & fresh):
+            return False
+        pressed = int(np.count_nonzero(plan.tiles & ~fresh))
+        return pressed < self.cover_pace * (state.presses.shape[0] + 1) - self.cover_slack
+
+    def _per_second(self, state: PlanningState, plan: _Plan, score: np.ndarray) -> np.ndarray:
         if self.per_second and state.presses.shape[0]:
             leg = np.hypot(*(plan.options - state.presses[-1]).T)
             score = score / self.time_model.press_time_s(leg)
@@ -199,6 +259,18 @@ class FootprintSearchPolicy(SearchMapPolicy):
             "inside_weight": self.inside_weight,
             "prior_from_map": self.prior_from_map,
             "cover_first": self.cover_first,
+            **(
+                {"cover_pace": self.cover_pace, "cover_slack": self.cover_slack}
+                if self.cover_pace > 0
+                else {}  # a run recorded before the pace existed still resumes
+            ),
+            **self._footprint_description(),
+        }
+
+    def _footprint_description(self) -> dict[str, Any]:
+        if self.footprint is None:
+            return {"footprint": "rig"}  # the run's "footprint" (run.json) holds the rig's
+        return {
             "footprint_depth_mm": self.footprint.press_depth_mm,
             "footprint_p_felt": list(self.footprint.p_felt),
         }
