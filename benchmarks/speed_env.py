@@ -1,24 +1,27 @@
 """Steps per second of the Gymnasium environment at its default sizes, against `run_episode`.
 
 A random agent and the proposed policy (as an agent) play whole default episodes (8 + 16 + 128
-presses, 640 x 640 sensor, 0.5 mm metric grid, 64 x 64 deformation); `run_episode` with the
-same policy, rig and seed gives the per-stage times of the same work. "cold" is a new
-configuration's first episode (its relief tiles are rendered as it goes), "warm" a later one on
-the same plate and seed, "new plates" episodes that each draw a new plate, as learning does. A
-reduced setting (160 px sensor, 1 mm metric grid) is timed for contrast. The vector rows time
-`make_vec` of 1 and 2 (with each copy's own time in its steps) and, as their baseline, the same
-envs run side by side in separate processes, without a vector env. The relief rows time new
-plates with the rangefinder's relief against the computed one (`sim.computed_relief`), same run;
---relief-only times just those. Each row keeps the fastest of --repeats runs. Writes
-benchmarks/results/speed_env.json (with --relief-only, speed_env_relief.json).
+presses, 640 x 640 sensor, 64 x 64 deformation) at the env's defaults for learning (the reward on
+the candidate grid, theta refitted every 8th press, the computed relief) and, for contrast, at the
+paper's settings (``paper=True``: the reward on the 0.5 mm metric grid with every metric, theta
+refitted at every press, the rangefinder's relief). "cold" is a new configuration's first episode,
+"warm" a later one on the same plate and seed, "new plates" episodes that each draw a new plate,
+as learning does; each row gives wall-clock steps/s and the process's CPU time per step. The
+vector rows time `make_vec` of 1, 2 and 4 (async; with Gymnasium's shared memory and observation
+copies on and off) with each copy's own wall and CPU time in its steps, and, as their baseline in
+the same run, as many envs run free in separate processes, without a vector env. The relief rows
+time new plates with the rangefinder's relief against the computed one. Each row keeps the
+fastest of --repeats runs. --groups picks the groups to run; the others keep their last
+measurement in benchmarks/results/speed_env.json (with --relief-only, speed_env_relief.json).
 
-    python benchmarks/speed_env.py [--seed 0] [--repeats 2] [--relief-only]
+    python benchmarks/speed_env.py [--seed 0] [--repeats 2] [--groups learning,vector,...]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import multiprocessing
 import os
 import platform
@@ -31,10 +34,10 @@ from typing import Any
 
 import gymnasium
 import numpy as np
+from common import commit
 
 from palpate.assets import asset_path
 from palpate.explore.episode import run_episode
-from palpate.explore.method.gp import GPParams
 from palpate.explore.method.policies import ProposedPolicy
 from palpate.explore.method.settings import EpisodeSettings
 from palpate.sim import SensorParams
@@ -42,14 +45,26 @@ from palpate.sim.agent import PolicyAgent
 from palpate.sim.env import ENV_ID
 
 RESULTS = Path(__file__).resolve().parent / "results"
+PAPER = {"paper": True}
 REDUCED = {
+    "paper": True,
     "sensor": SensorParams(image_px=160, mm_per_px=0.22, contact_px=80),
     "settings": EpisodeSettings(metric_step_mm=1.0),
 }
-# The fast path for learning: the reward on the candidate grid, theta refitted every 8 presses.
-FAST = {"reward_grid": "candidates"}
-STAGED = {"reward_grid": "candidates", "settings": EpisodeSettings(gp=GPParams(refit_every=8))}
+# The paper's classifier and relief with the fast reward; then the staged refit on the
+# rangefinder: the env's defaults one step at a time.
+FAST = {"paper": True, "reward_grid": "candidates"}
+STAGED = {"reward_grid": "candidates", "sensor": SensorParams()}
+LEARNING: dict[str, Any] = {}  # the env's defaults
 RENDERERS = ("rangefinder", "computed")
+# Vector-env variants: Gymnasium's defaults, then without shared memory, then without the copy
+# of the stacked observation each step returns.
+VECTOR_VARIANTS = {
+    "shared memory, copy": {},
+    "no shared memory": {"shared_memory": False},
+    "shared memory, no copy": {"copy": False},
+}
+GROUPS = ("learning", "paper", "reduced", "fast", "staged", "vector", "relief")
 C01 = {"configuration": str(asset_path("configurations", "c01.txt"))}
 # Press counts that split an episode into the prior + exploration and two halves of mapping.
 STAGES = ((0, 24), (24, 88), (88, 152))
@@ -63,23 +78,26 @@ def play(env: gymnasium.Env, agent: PolicyAgent | None, seed: int) -> dict[str, 
     reset_s = time.perf_counter() - start
     if agent is not None:
         agent.begin(env)
-    steps, choose, done = [], [], False
+    steps, choose, cpu, done = [], [], 0.0, False
     while not done:
         start = time.perf_counter()
         action = env.action_space.sample() if agent is None else agent.act(env)
-        middle = time.perf_counter()
+        middle, cpu_start = time.perf_counter(), time.process_time()
         _, _, done, _, _ = env.step(action)
+        cpu += time.process_time() - cpu_start
         choose.append(middle - start)
         steps.append(time.perf_counter() - middle)
-    return summary(reset_s, steps, choose)
+    return summary(reset_s, steps, choose, cpu)
 
 
-def summary(reset_s: float, steps: list[float], choose: list[float]) -> dict[str, Any]:
+def summary(reset_s: float, steps: list[float], choose: list[float], cpu: float) -> dict[str, Any]:
     total = sum(steps)
     return {
         "presses": len(steps),
         "reset_s": reset_s,
         "steps_per_s": len(steps) / total,
+        "cpu_ms_per_step": 1000.0 * cpu / len(steps),
+        "load_average": os.getloadavg(),
         "agent_steps_per_s": len(steps) / (total + sum(choose)),
         "step_ms_median": 1000.0 * statistics.median(steps),
         "step_ms_by_presses": {
@@ -146,19 +164,23 @@ def new_plates(kwargs: dict[str, Any], seed: int, episodes: int = 4) -> dict[str
     env.close()
     steps = sum(row["presses"] for row in rows)
     seconds = sum(row["presses"] / row["steps_per_s"] for row in rows)
+    cpu = sum(row["presses"] * row["cpu_ms_per_step"] for row in rows) / steps
     return {
         "presses": steps,
         "episodes": episodes,
         "reset_s": statistics.mean(row["reset_s"] for row in rows),
         "steps_per_s": steps / seconds,
         "steps_per_s_with_resets": steps / (seconds + sum(row["reset_s"] for row in rows)),
+        "cpu_ms_per_step": cpu,
+        "cpu_steps_per_s": 1000.0 / cpu,  # what one free core would give
+        "load_average": os.getloadavg(),
     }
 
 
 def relief_rows(seed: int) -> dict[str, Any]:
     """New plates at the env's defaults and with the fast path, each relief beside the other."""
     rows: dict[str, Any] = {}
-    for setting, kwargs in (("defaults", {}), ("fast reward, staged refit", STAGED)):
+    for setting, kwargs in (("paper", PAPER), ("fast reward, staged refit", LEARNING)):
         for renderer in RENDERERS:
             sensor = SensorParams(renderer=renderer)
             rows[f"{setting}, {renderer}"] = new_plates({**kwargs, "sensor": sensor}, seed)
@@ -166,36 +188,50 @@ def relief_rows(seed: int) -> dict[str, Any]:
 
 
 class StepTimer(gymnasium.Wrapper):
-    """Puts the wall time of each step inside the sub-environment, s, in ``info["step_s"]``."""
+    """Puts the wall and CPU time of each step inside the sub-environment, s, in ``info``."""
 
     def step(self, action: Any) -> tuple[Any, ...]:
-        """The wrapped env's step, timed."""
-        start = time.perf_counter()
+        """The wrapped env's step, timed (``step_s`` wall, ``step_cpu_s`` process CPU)."""
+        start, cpu = time.perf_counter(), time.process_time()
         observation, reward, terminated, truncated, info = self.env.step(action)
         info["step_s"] = time.perf_counter() - start
+        info["step_cpu_s"] = time.process_time() - cpu
         return observation, reward, terminated, truncated, info
 
 
-def vector(kwargs: dict[str, Any], envs: int, seed: int, repeats: int) -> dict[str, Any]:
+def vector(
+    kwargs: dict[str, Any],
+    envs: int,
+    seed: int,
+    repeats: int,
+    options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """Steps per second (all sub-environments together) of make_vec over whole warm episodes.
 
     Every sub-environment presses c01 (its relief cache warm after the first episode), so the
     rows compare like with like; ``envs == 1`` is the same code path with one copy. Each copy's
     own time in its steps, and the sum over steps of the slowest copy's (what lock-step
-    stepping waits for), split the wall time into work, waiting and the pipes.
+    stepping waits for), split the wall time into work, waiting and the pipes. ``options`` go
+    to the vector env (``shared_memory``, ``copy``).
     """
     vec = gymnasium.make_vec(
-        ENV_ID, num_envs=envs, vectorization_mode="async", wrappers=[StepTimer], **kwargs
+        ENV_ID,
+        num_envs=envs,
+        vectorization_mode="async",
+        vector_kwargs=options or {},
+        wrappers=[StepTimer],
+        **kwargs,
     )
 
     def episode() -> dict[str, Any]:
         vec.reset(seed=[seed + i for i in range(envs)], options=C01)
         vec.action_space.seed(seed)
         start, steps, done = time.perf_counter(), 0, np.zeros(envs, dtype=bool)
-        times = []
+        times, cpu = [], []
         while not done.all():
             _, _, terminated, _, info = vec.step(vec.action_space.sample())
             times.append(info["step_s"])
+            cpu.append(info["step_cpu_s"])
             steps += envs
             done |= terminated
         wall, per_step = time.perf_counter() - start, np.array(times)
@@ -204,7 +240,9 @@ def vector(kwargs: dict[str, Any], envs: int, seed: int, repeats: int) -> dict[s
             "envs": envs,
             "wall_s": wall,
             "in_steps_s": per_step.sum(axis=0).tolist(),  # each copy's own work
+            "cpu_ms_per_step": 1000.0 * float(np.mean(cpu)),  # each copy's CPU in its steps
             "slowest_copy_s": float(per_step.max(axis=1).sum()),  # what lock-step waits for
+            "load_average": os.getloadavg(),
         }
 
     episode()  # renders every copy's relief tiles
@@ -217,14 +255,14 @@ def _alone(kwargs: dict[str, Any], seed: int, barrier: Any, queue: Any) -> None:
     """One env in its own process: a warm episode, then a timed one started with the others."""
     env = gymnasium.make(ENV_ID, **kwargs)
 
-    def episode() -> tuple[int, float]:
+    def episode() -> tuple[int, float, float]:
         env.reset(seed=seed, options=C01)
         env.action_space.seed(seed)
-        start, steps, done = time.perf_counter(), 0, False
+        start, cpu, steps, done = time.perf_counter(), time.process_time(), 0, False
         while not done:
             _, _, done, _, _ = env.step(env.action_space.sample())
             steps += 1
-        return steps, time.perf_counter() - start
+        return steps, time.perf_counter() - start, time.process_time() - cpu
 
     episode()  # renders the relief tiles
     barrier.wait()
@@ -251,10 +289,31 @@ def side_by_side(kwargs: dict[str, Any], envs: int, seed: int, repeats: int) -> 
         results = [queue.get() for _ in workers]
         for worker in workers:
             worker.join()
-        steps, walls = sum(s for s, _ in results), [w for _, w in results]
-        return {"steps_per_s": steps / max(walls), "envs": envs, "walls_s": walls}
+        steps, walls = sum(s for s, _, _ in results), [w for _, w, _ in results]
+        return {
+            "steps_per_s": steps / max(walls),
+            "envs": envs,
+            "walls_s": walls,
+            "cpu_ms_per_step": 1000.0 * sum(c for _, _, c in results) / steps,
+            "load_average": os.getloadavg(),
+        }
 
     return fastest(run, repeats)
+
+
+def vector_rows(seed: int, repeats: int) -> dict[str, Any]:
+    """make_vec of 1, 2 and 4 in each variant against as many free-running processes."""
+    rows: dict[str, Any] = {}
+    for envs in (1, 2, 4):
+        alone = side_by_side(LEARNING, envs, seed, repeats)
+        rows[f"free-running {envs}"] = alone
+        for variant, options in VECTOR_VARIANTS.items():
+            if envs == 1 and options:
+                continue
+            row = vector(LEARNING, envs, seed, repeats, options)
+            row["share_of_free_running"] = row["steps_per_s"] / alone["steps_per_s"]
+            rows[f"make_vec {envs}, {variant}"] = row
+    return rows
 
 
 def main() -> None:
@@ -262,52 +321,64 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     parser.add_argument("--repeats", type=int, default=2, help="runs per row, fastest kept")
     parser.add_argument(
+        "--groups", default=",".join(GROUPS), help=f"groups to run (of {', '.join(GROUPS)})"
+    )
+    parser.add_argument(
         "--relief-only", action="store_true", help="time only the relief rows (new plates)"
     )
     args = parser.parse_args()
     if args.relief_only:
         write({"relief (random, new plates)": relief_rows(args.seed)}, args, "speed_env_relief")
         return
-    rows = {
-        "default": rows_of({}, args.seed, args.repeats, full=True),
-        "reduced": rows_of(REDUCED, args.seed, args.repeats, full=False),
-        "fast reward": rows_of(FAST, args.seed, args.repeats, full=False),
-        "fast reward, staged refit": rows_of(STAGED, args.seed, args.repeats, full=False),
+    groups = args.groups.split(",")
+    unknown = sorted(set(groups) - set(GROUPS))
+    if unknown:
+        raise SystemExit(f"unknown group(s) {unknown}; expected some of {list(GROUPS)}")
+    settings = {
+        "learning": ("defaults (learning)", LEARNING, True),
+        "paper": ("paper", PAPER, True),
+        "reduced": ("paper, reduced", REDUCED, False),
+        "fast": ("paper, fast reward", FAST, False),
+        "staged": ("fast reward, staged refit, rangefinder", STAGED, False),
     }
-    one = vector(STAGED, 1, args.seed, args.repeats)
-    two = vector(STAGED, 2, args.seed, args.repeats)
-    alone = side_by_side(STAGED, 1, args.seed, args.repeats)
-    pair = side_by_side(STAGED, 2, args.seed, args.repeats)
-    rows["vector (fast reward, staged refit)"] = {
-        "one": one,
-        "two": two,
-        "two_over_one": two["steps_per_s"] / one["steps_per_s"],
-        "independent_one": alone,
-        "independent_two": pair,
-        "independent_two_over_one": pair["steps_per_s"] / alone["steps_per_s"],
-    }
-    rows["relief (random, new plates)"] = relief_rows(args.seed)
+    rows: dict[str, Any] = {}
+    for group in groups:
+        if group in settings:
+            label, kwargs, full = settings[group]
+            rows[label] = rows_of(kwargs, args.seed, args.repeats, full)
+        elif group == "vector":
+            rows["vector (defaults)"] = vector_rows(args.seed, args.repeats)
+        elif group == "relief":
+            rows["relief (random, new plates)"] = relief_rows(args.seed)
     write(rows, args, "speed_env")
 
 
 def write(rows: dict[str, Any], args: argparse.Namespace, name: str) -> None:
     """Write the report as benchmarks/results/NAME.json and print its steps/s."""
+    RESULTS.mkdir(exist_ok=True)
+    path = RESULTS / f"{name}.json"
+    # Groups not run this time keep their last measurement (each group says when it was taken).
+    kept = json.loads(path.read_text())["rows"] if path.is_file() else {}
+    stamp = {"commit": commit(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
         "seed": args.seed,
         "repeats": args.repeats,
         "numpy": np.__version__,
         "gymnasium": gymnasium.__version__,
-        "rows": rows,
+        "load_average_end": os.getloadavg(),
+        "rows": kept | {label: {"measured": stamp, **group} for label, group in rows.items()},
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
-    RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f"{name}.json"
     path.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     for setting, group in rows.items():
         for label, row in group.items():
             if isinstance(row, dict):
-                print(f"{setting:36s} {label:26s} {row['steps_per_s']:6.2f} steps/s")
+                cpu = row.get("cpu_ms_per_step", math.nan)
+                print(
+                    f"{setting:36s} {label:34s} {row['steps_per_s']:7.2f} steps/s, "
+                    f"{cpu:6.2f} ms CPU/step"
+                )
     print(f"wrote {path}")
 
 

@@ -1,7 +1,7 @@
 """Any `palpate.explore` policy as an agent of `EmbeddedBeadsEnv`, and whole rollouts.
 
-`run_policy` presses exactly where `run_episode` would for the same seed, so the env's rewards
-can be checked against the episode's own metrics.
+`run_policy` presses exactly where `run_episode` would for the same seed and settings, so an env
+made with ``paper=True`` can have its rewards checked against the episode's own metrics.
 """
 
 from __future__ import annotations
@@ -26,8 +26,9 @@ class PolicyAgent:
 
     The policy gets ``policy_generator(env.episode_seed)`` at `begin`, as `run_episode` gives it,
     and each action presses the candidate point it chooses, so an episode's presses and rewards
-    match `run_episode` on ``SimRig(configuration, seed=episode_seed)`` with the same budget and
-    settings. Action-transforming wrappers would break that correspondence.
+    match `run_episode` on ``SimRig(configuration, seed=episode_seed, sensor=env.sensor)`` with
+    the same budget and settings (the rewards with ``reward_grid="metric"``, as ``paper=True``
+    makes them). Action-transforming wrappers would break that correspondence.
 
     Args:
         policy: The policy.

@@ -24,7 +24,7 @@ from threadpoolctl import ThreadpoolController
 
 from palpate.explore.episode import Episode
 from palpate.explore.errors import ConfigurationError, PalpateError, WorkspaceError
-from palpate.explore.method.gp import probit_average
+from palpate.explore.method.gp import GPParams, probit_average
 from palpate.explore.method.metrics import cross_entropy
 from palpate.explore.method.perception import deformation
 from palpate.explore.method.policies import PlanningState
@@ -42,6 +42,9 @@ from palpate.sim.window import PictureWindow
 __all__ = [
     "DEFORMATION_LIMIT_MM",
     "ENV_ID",
+    "LEARNING_REFIT_EVERY",
+    "LEARNING_SENSOR",
+    "LEARNING_SETTINGS",
     "ActionError",
     "EmbeddedBeadsEnv",
     "EnvStateError",
@@ -60,6 +63,13 @@ _GENERATOR_OPTIONS = tuple(
     name for name in inspect.signature(generate).parameters if name not in ("rng", "plate")
 )
 _RESET_OPTIONS = ("configuration",)
+# The env's defaults are for learning (docs/gymnasium.md): theta refitted at every 8th press, a
+# cadence chosen from benchmarks/refit_cadence.py (how far the reward moves against the full
+# refit's), and the relief computed from the holes' circles and the beads' spheres rather than
+# ray cast. `paper=True` gives the paper's settings instead (what `palpate run` uses).
+LEARNING_REFIT_EVERY = 8
+LEARNING_SETTINGS = EpisodeSettings(gp=GPParams(refit_every=LEARNING_REFIT_EVERY))
+LEARNING_SENSOR = SensorParams(renderer="computed")
 
 Configuration = BeadConfiguration | str | PathLike[str]
 _Params = TypeVar("_Params", Budget, SensorParams, EpisodeSettings)
@@ -99,14 +109,21 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
       the first), so a travel cost stays Markov.
 
     Reward: the drop of the cross-entropy of the probability map against the ``mask`` of the
-    ground truth (on the 0.5 mm metric grid), minus ``travel_cost_per_mm`` times the travel from
-    the previous press. Without travel cost an episode's rewards sum to the no-data map's
-    cross-entropy (ln 2 with the paper's zero prior mean) minus the final one. ``info`` holds the
-    step's ``metrics`` (see `explore.method.metrics.evaluate_maps`, plus ``travel_mm`` and
-    ``rig_time_s``), the press's ``phase`` and the ``next_phase`` (None at the end). With
-    ``reward_grid="candidates"`` the reward is the same drop on the 2.5 mm candidate grid, from
-    the maps the observation needs anyway, and ``metrics`` holds only that cross-entropy, travel
-    and rig time: the fast path for learning.
+    ground truth, minus ``travel_cost_per_mm`` times the travel from the previous press. Without
+    travel cost an episode's rewards sum to the no-data map's cross-entropy (ln 2 with the
+    paper's zero prior mean) minus the final one. ``info`` holds the step's ``metrics``, the
+    press's ``phase`` and the ``next_phase`` (None at the end). With ``reward_grid=
+    "candidates"`` (the default) the cross-entropy is taken on the 2.5 mm candidate grid, from
+    the maps the observation needs anyway, and ``metrics`` holds only that cross-entropy,
+    travel and rig time; with ``"metric"`` (``paper=True``) it is taken on the 0.5 mm metric
+    grid and ``metrics`` holds every metric (see `explore.method.metrics.evaluate_maps`, plus
+    ``travel_mm`` and ``rig_time_s``), as `run_episode` records them.
+
+    Defaults are for learning: the candidate-grid reward, theta refitted at every
+    `LEARNING_REFIT_EVERY`-th press (`LEARNING_SETTINGS`; the Newton mode still moves at every
+    press) and the computed relief (`LEARNING_SENSOR`, `sim.computed_relief`). ``paper=True``
+    makes the defaults the paper's (`EpisodeSettings()`, `SensorParams()`, the metric-grid
+    reward): the steps `palpate run` takes. Arguments given explicitly win over either set.
 
     The episode terminates when the press budget is spent (never truncates). ``reset(seed=s)``
     draws the configuration from the env's generator (unless ``options={"configuration": ...}``
@@ -122,11 +139,13 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
     Args:
         budget: Presses per phase (a `Budget` or a mapping of its fields); the paper's 8 + 16 +
             128 by default.
-        sensor: Sensor parameters (a `SensorParams` or a mapping of its fields).
-        settings: Perception, classifier and grids (an `EpisodeSettings` or a mapping of its
-            fields). The reward needs the metrics at every press, so ``metrics_every`` is not
-            used; images and snapshots are not kept. ``blas_threads`` holds for the env's work
-            (one thread by default, as in `run_episode`).
+        sensor: Sensor parameters: a `SensorParams` (used as given) or a mapping of fields that
+            replace the defaults' (`LEARNING_SENSOR`, or `SensorParams()` with ``paper``).
+        settings: Perception, classifier and grids: an `EpisodeSettings` (used as given) or a
+            mapping of fields that replace the defaults' (`LEARNING_SETTINGS`, or
+            `EpisodeSettings()` with ``paper``). The reward needs the metrics at every press, so
+            ``metrics_every`` is not used; images and snapshots are not kept. ``blas_threads``
+            holds for the env's work (one thread by default, as in `run_episode`).
         plate: Plate geometry (the paper's by default).
         configuration: Bead configuration (or plate file) of every episode; None draws one per
             reset.
@@ -136,8 +155,11 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         travel_cost_per_mm: Reward subtracted per mm of travel between presses (>= 0).
         deformation_px: Side of the deformation observation, px (at most the sensor's image).
         render_mode: ``"rgb_array"``, ``"human"``, ``"depth_array"`` or None.
-        reward_grid: ``"metric"`` (the 0.5 mm grid, every metric each step) or ``"candidates"``
-            (the 2.5 mm candidate grid, the cross-entropy only: many times faster).
+        reward_grid: ``"candidates"`` (the 2.5 mm candidate grid, the cross-entropy only: many
+            times faster) or ``"metric"`` (the 0.5 mm grid, every metric each step); None is
+            ``"candidates"``, or ``"metric"`` with ``paper``.
+        paper: Make the paper's settings the defaults of ``sensor``, ``settings`` and
+            ``reward_grid`` instead of the learning ones.
 
     Raises:
         ConfigurationError: A parameter is invalid (the message names it), or
@@ -159,11 +181,19 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         travel_cost_per_mm: float = 0.0,
         deformation_px: int = 64,
         render_mode: str | None = None,
-        reward_grid: str = "metric",
+        reward_grid: str | None = None,
+        paper: bool = False,
     ) -> None:
-        self.budget = _params(budget, Budget, "budget")
-        self.sensor = _params(sensor, SensorParams, "sensor")
-        self.settings = _params(settings, EpisodeSettings, "settings")
+        if not isinstance(paper, bool):
+            raise ConfigurationError(f"paper must be True or False, got {paper!r}", key="paper")
+        self.paper = paper
+        self.budget = _params(budget, Budget(), "budget")
+        self.sensor = _params(sensor, SensorParams() if paper else LEARNING_SENSOR, "sensor")
+        self.settings = _params(
+            settings, EpisodeSettings() if paper else LEARNING_SETTINGS, "settings"
+        )
+        if reward_grid is None:
+            reward_grid = "metric" if paper else "candidates"
         self.plate = plate or PlateGeometry()
         self.workspace: Workspace = self.plate.workspace()
         self.generator = _generator_options(generator)
@@ -512,10 +542,11 @@ def register_env() -> None:
 # ---------------------------------------------------------------------- validation
 
 
-def _params(value: _Params | Mapping[str, Any] | None, cls: type[_Params], name: str) -> _Params:
-    """``value`` as a ``cls``: None gives the defaults, a mapping the named fields."""
+def _params(value: _Params | Mapping[str, Any] | None, default: _Params, name: str) -> _Params:
+    """``value`` as a ``default``'s class: None gives ``default``, a mapping its fields replaced."""
+    cls = type(default)
     if value is None:
-        return cls()
+        return default
     if isinstance(value, cls):
         return value
     if isinstance(value, Mapping):
@@ -525,7 +556,7 @@ def _params(value: _Params | Mapping[str, Any] | None, cls: type[_Params], name:
             raise ConfigurationError(
                 f"unknown {name} field(s) {unknown}; {cls.__name__} has {sorted(known)}", key=name
             )
-        return cls(**value)
+        return dataclasses.replace(default, **value)
     raise ConfigurationError(
         f"{name} must be a {cls.__name__} or a mapping of its fields, got {type(value).__name__}",
         key=name,

@@ -1,6 +1,7 @@
 """The optional extras stay optional: Rerun only in explore/views/live.py, h5py and pyarrow only in
 explore/runs/export.py, pygame only in sim/window.py, each imported inside a function, so the
-method core never loads them."""
+method core never loads them; the learn extra's torch and stable-baselines3 only in
+benchmarks/learn.py."""
 
 import ast
 import subprocess
@@ -46,3 +47,9 @@ def test_running_an_episode_loads_no_optional_library():
     )
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]", done.stdout + done.stderr
+
+
+def test_no_module_of_the_package_imports_the_learn_extra():
+    for module in MODULES:
+        names = _imported(module, module_level=False)
+        assert not names & {"torch", "stable_baselines3"}, f"{module} imports the learn extra"

@@ -16,6 +16,7 @@ from palpate.explore import ConfigurationError, WorkspaceError
 from palpate.explore.episode import Episode, run_episode
 from palpate.explore.errors import RigError
 from palpate.explore.method.catalog import PolicySpec
+from palpate.explore.method.gp import GPParams
 from palpate.explore.method.policies import ProposedPolicy, RandomPolicy
 from palpate.explore.method.settings import Budget, EpisodeSettings
 from palpate.explore.views.pictures import BAR_PX, HEADER_PX
@@ -23,6 +24,9 @@ from palpate.sim import SensorParams, SimRig
 from palpate.sim.agent import PolicyAgent, run_policy
 from palpate.sim.env import (  # importing it registers the environment
     ENV_ID,
+    LEARNING_REFIT_EVERY,
+    LEARNING_SENSOR,
+    LEARNING_SETTINGS,
     ActionError,
     EmbeddedBeadsEnv,
     EnvStateError,
@@ -38,7 +42,15 @@ VIRIDIS_HIGH = (253, 231, 37)  # RGB of cv2.COLORMAP_VIRIDIS at 255
 
 
 def make(**kw):
-    options = {"budget": SMALL, "sensor": SENSOR, "settings": FAST, "deformation_px": 32}
+    """The paper's env at small sizes: its steps are `run_episode`'s (the learning defaults
+    are tested on their own below)."""
+    options = {
+        "budget": SMALL,
+        "sensor": SENSOR,
+        "settings": FAST,
+        "deformation_px": 32,
+        "paper": True,
+    }
     return gymnasium.make(ENV_ID, **(options | kw))
 
 
@@ -465,3 +477,50 @@ def test_a_fixed_method_runs_in_the_env_only_with_its_fixes():
     rig = SimRig(env.unwrapped.rig.configuration, seed=5, sensor=SENSOR)
     result = run_episode(rig, spec.build(), seed=5, budget=budget, settings=FAST)
     np.testing.assert_allclose(rollout.presses, result.presses, rtol=0, atol=1e-9)
+
+
+def test_the_defaults_are_for_learning_and_the_paper_is_one_option_away():
+    env = EmbeddedBeadsEnv()
+    assert env.reward_grid == "candidates" and not env.paper
+    assert env.settings == LEARNING_SETTINGS and env.sensor == LEARNING_SENSOR
+    assert env.settings.gp.refit_every == LEARNING_REFIT_EVERY > 1
+    assert env.sensor.renderer == "computed"
+    # Everything but the refit cadence is the paper's.
+    assert env.settings == EpisodeSettings(gp=GPParams(refit_every=LEARNING_REFIT_EVERY))
+    assert env.sensor == SensorParams(renderer="computed")
+    paper = gymnasium.make(ENV_ID, paper=True).unwrapped
+    assert paper.reward_grid == "metric" and paper.paper
+    assert paper.settings == EpisodeSettings() and paper.sensor == SensorParams()
+    # A mapping replaces fields of the defaults in force; an instance and a grid win over both.
+    assert EmbeddedBeadsEnv(settings={"metric_step_mm": 1.0}).settings.gp.refit_every == 8
+    assert EmbeddedBeadsEnv(settings={"metric_step_mm": 1.0}, paper=True).settings == FAST
+    small = EmbeddedBeadsEnv(sensor={"image_px": 128, "mm_per_px": 0.275, "contact_px": 64}).sensor
+    assert small.renderer == "computed" and small.image_px == 128
+    assert EmbeddedBeadsEnv(settings=FAST).settings.gp.refit_every == 1
+    assert EmbeddedBeadsEnv(reward_grid="metric").reward_grid == "metric"
+    assert EmbeddedBeadsEnv(paper=True, reward_grid="candidates").reward_grid == "candidates"
+    for bad in ("yes", 1, None):
+        with pytest.raises(ConfigurationError, match="paper"):
+            EmbeddedBeadsEnv(paper=bad)
+
+
+def test_the_default_env_refits_theta_every_kth_press_on_the_computed_relief():
+    small = {"image_px": 128, "mm_per_px": 0.275, "contact_px": 64}
+    budget = Budget(prior=4, exploration=4, mapping=4)
+    env = EmbeddedBeadsEnv(budget=budget, sensor=small, deformation_px=32)
+    env.reset(seed=6)
+    assert env.rig.sensor.renderer == "computed"
+    thetas = []
+    for action in random_actions(budget.total, seed=3):
+        env.step(action)
+        thetas.append(env.episode.gp.theta)
+    changed = [i for i in range(1, len(thetas)) if thetas[i] != thetas[i - 1]]
+    # Fitted at the first press and at every LEARNING_REFIT_EVERY-th after it, nowhere else.
+    assert set(changed) <= set(range(0, budget.total, LEARNING_REFIT_EVERY))
+    assert thetas[0] != GPParams().theta
+    # The same steps as run_episode with the same settings and sensor.
+    rollout = run_policy(env, RandomPolicy(), seed=6)
+    rig = SimRig(env.rig.configuration, seed=6, sensor=env.sensor)
+    result = run_episode(rig, RandomPolicy(), seed=6, budget=budget, settings=env.settings)
+    np.testing.assert_allclose(rollout.presses, result.presses, rtol=0, atol=1e-9)
+    assert env.episode.gp.theta == result.steps[-1].theta

@@ -1,0 +1,490 @@
+"""A policy learned in the env: PPO (stable-baselines3) on generated plates, judged as a policy.
+
+``train`` learns in a vector of env processes at the env's defaults (fast reward, staged refit,
+computed relief) on plates the env generates; ``evaluate`` runs the learned policy, ``random``
+and the leaderboard's best (``search-footprint``) through `PolicyAgent` on the bundled and the
+third held-out plates (the same plates, seeds and metrics for all); ``report`` writes the
+tables, the paired test of AP at +16 and BENCHMARKS.md's block. Needs the ``learn`` extra.
+
+    python benchmarks/learn.py train [--steps 200000] [--envs 2] [--seed 0]
+    python benchmarks/learn.py evaluate [--policies ppo,ppo-mean,random,search-footprint]
+    python benchmarks/learn.py report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import gymnasium
+import numpy as np
+from common import ROOT, commit, machine, write_generated
+from gymnasium import spaces
+
+from palpate.explore.method.catalog import PolicySpec
+from palpate.explore.method.gp import probit_average
+from palpate.explore.method.policies import PlanningState, Policy
+from palpate.explore.method.settings import Budget
+from palpate.explore.rig import Workspace
+from palpate.sim.agent import PolicyAgent
+from palpate.sim.env import EmbeddedBeadsEnv
+from palpate.sim.families import third_heldout_set
+from palpate.sim.plate import BeadConfiguration, bundled_configurations
+
+RESULTS = ROOT / "benchmarks" / "results"
+EVALUATION = RESULTS / "learn.json"
+TRAINING = RESULTS / "learn_training.json"
+MODEL = RESULTS / "ppo_policy.pt"
+WORK = ROOT / "runs" / "learn"
+# The paper's prior and exploration and 16 mapping presses: checkpoints +8, +16 and +32 past the
+# 8 prior presses. Short episodes: more plates per 200,000 steps, and cheaper steps (fewer points).
+BUDGET = Budget(prior=8, exploration=16, mapping=16)
+MARKS = (8, 16, 32)
+METRICS = ("ap_clusters", "iou_clusters", "recall_groups", "ce_clusters")
+BASELINES = ("random", "search-footprint")
+# The maps at half the candidate grid's resolution (37 x 121 -> 19 x 61, area averages): a quarter
+# of the network's first layer, so that PPO's updates cost less than the env's steps here.
+POOLED = (61, 19)
+MODEL_LIMIT_MB = 5.0
+
+
+# ---------------------------------------------------------------------- what the network sees
+
+
+def features(
+    probability: np.ndarray,
+    variance: np.ndarray,
+    presses: int,
+    position: np.ndarray,
+    variance_high: float,
+) -> dict[str, Any]:
+    """The network's input from the env's observation parts: pooled maps, variance in [0, 1]."""
+    pooled = cv2.resize(np.asarray(probability, np.float32), POOLED, interpolation=cv2.INTER_AREA)
+    spread = cv2.resize(np.asarray(variance, np.float32), POOLED, interpolation=cv2.INTER_AREA)
+    return {
+        "probability": np.clip(pooled, 0.0, 1.0).astype(np.float32),
+        "variance": np.clip(spread / variance_high, 0.0, 1.0).astype(np.float32),
+        "presses": np.int64(presses),
+        "position": np.asarray(position, np.float64),
+    }
+
+
+def feature_space(budget: Budget) -> spaces.Dict:
+    """The observation space of `features`."""
+    shape = (POOLED[1], POOLED[0])
+    return spaces.Dict(
+        {
+            "probability": spaces.Box(0.0, 1.0, shape, np.float32),
+            "variance": spaces.Box(0.0, 1.0, shape, np.float32),
+            "presses": spaces.Discrete(budget.total + 1),
+            "position": spaces.Box(-1.0, 1.0, (2,), np.float64),
+        }
+    )
+
+
+class Features(gymnasium.ObservationWrapper[dict[str, Any], np.ndarray, dict[str, Any]]):
+    """The env's observation as `features` (training); `LearnedPolicy` builds the same."""
+
+    def __init__(self, env: gymnasium.Env[dict[str, Any], np.ndarray]) -> None:
+        super().__init__(env)
+        base = env.unwrapped
+        assert isinstance(base, EmbeddedBeadsEnv)
+        self.variance_high = base.variance_high
+        self.observation_space = feature_space(base.budget)
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        """The env's observation, pooled."""
+        return features(
+            observation["probability"],
+            observation["variance"],
+            int(observation["presses"]),
+            observation["position"],
+            self.variance_high,
+        )
+
+
+def state_features(state: PlanningState, variance_high: float) -> dict[str, Any]:
+    """`features` of the observation the env shows before the press ``state`` plans."""
+    mean, var = state.latent_on_candidates()
+    presses = np.asarray(state.presses, dtype=float).reshape(-1, 2)
+    if len(presses):
+        position = np.clip(2.0 * state.workspace.to_unit(presses[-1:])[0] - 1.0, -1.0, 1.0)
+    else:
+        position = np.zeros(2)
+    return features(
+        probit_average(mean, var).astype(np.float32),
+        np.clip(var, 0.0, variance_high).astype(np.float32),
+        len(presses),
+        position,
+        variance_high,
+    )
+
+
+@dataclass
+class LearnedPolicy:
+    """A trained network as an `explore` policy: its Gaussian action, sampled or at its mean.
+
+    PPO learns a Gaussian policy, so ``ppo`` samples it as it was trained (from the episode's
+    policy generator, so an episode is reproducible from its seed) and ``ppo-mean`` presses at
+    the mean; either action is clipped to the box, as in training.
+
+    Attributes:
+        predict: ``features -> (mean, standard deviation)`` of the action, ``(2,)`` each.
+        variance_high: The env's variance bound (the observation's scale).
+        sample: Sample the action (else its mean).
+        name: Policy name in results.
+    """
+
+    predict: Callable[[dict[str, Any]], tuple[np.ndarray, np.ndarray]]
+    variance_high: float
+    sample: bool = True
+    name: str = "ppo"
+    _rng: np.random.Generator | None = field(default=None, init=False, repr=False)
+
+    def reset(self, workspace: Workspace, n_prior: int, rng: np.random.Generator) -> None:
+        """Start an episode; ``rng`` draws the sampled actions."""
+        self._rng = rng
+
+    def choose(self, state: PlanningState) -> tuple[float, float]:
+        """Return the next press (x, y) mm."""
+        mean, std = self.predict(state_features(state, self.variance_high))
+        action = np.asarray(mean, dtype=np.float64).reshape(2)
+        if self.sample:
+            if self._rng is None:
+                raise RuntimeError("LearnedPolicy.choose called before reset")
+            action = action + np.asarray(std, dtype=np.float64).reshape(2) * self._rng.normal(
+                size=2
+            )
+        unit = (np.clip(action, -1.0, 1.0) + 1.0) / 2.0
+        x, y = state.workspace.from_unit(unit.reshape(1, 2))[0]
+        return float(x), float(y)
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able description of the policy."""
+        return {"name": self.name, "class": type(self).__name__, "sample": self.sample}
+
+
+def load_policy(path: Path, sample: bool = True) -> LearnedPolicy:
+    """The `LearnedPolicy` of a policy file `train` saved (needs torch and stable-baselines3)."""
+    import torch
+    from stable_baselines3.common.policies import MultiInputActorCriticPolicy
+
+    torch.set_num_threads(1)
+    network = MultiInputActorCriticPolicy.load(str(path), device="cpu")
+    network.set_training_mode(False)
+
+    def predict(observation: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        tensor, _ = network.obs_to_tensor(observation)
+        with torch.no_grad():
+            normal = network.get_distribution(tensor).distribution
+            return normal.mean.numpy()[0], normal.stddev.numpy()[0]
+
+    name = "ppo" if sample else "ppo-mean"
+    return LearnedPolicy(predict, EmbeddedBeadsEnv(budget=BUDGET).variance_high, sample, name)
+
+
+# ---------------------------------------------------------------------- training
+
+
+def make_env(seed: int) -> Callable[[], gymnasium.Env[Any, Any]]:
+    """A training env at the defaults, its plates drawn from ``seed``'s stream."""
+
+    def build() -> gymnasium.Env[Any, Any]:
+        env = Features(EmbeddedBeadsEnv(budget=BUDGET))
+        env.reset(seed=seed)
+        return env
+
+    return build
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU time of a live process, s (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def train(args: argparse.Namespace) -> None:
+    """PPO in a vector of env processes; checkpoints in runs/learn, the policy and a log."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor, VecNormalize
+
+    torch.set_num_threads(1)
+    WORK.mkdir(parents=True, exist_ok=True)
+    # spawn: the workers are this process's children, so their CPU time is counted at the end.
+    venv = SubprocVecEnv(
+        [make_env(args.seed + 1000 * i) for i in range(args.envs)], start_method="spawn"
+    )
+    workers = [p.pid for p in venv.processes if p.pid is not None]
+    # The rewards are drops of cross-entropy (a few 0.01 nats a press): scaled for the critic.
+    env = VecNormalize(VecMonitor(venv), norm_obs=False, norm_reward=True, gamma=0.99)
+    model = PPO(
+        "MultiInputPolicy",
+        env,
+        n_steps=args.n_steps,
+        batch_size=256,
+        n_epochs=5,
+        learning_rate=3e-4,
+        gamma=0.99,
+        gae_lambda=0.95,
+        # Actions are clipped to the box: a start at sigma = 0.6 presses the rims less often.
+        policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "log_std_init": -0.5},
+        seed=args.seed,
+        device="cpu",
+        verbose=1,
+    )
+    progress: list[dict[str, Any]] = []
+    start_wall, start_cpu = time.perf_counter(), time.process_time()
+
+    class Progress(BaseCallback):
+        """Logs time, CPU and returns after every rollout; saves a checkpoint every so often."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.returns: list[float] = []
+            self.saved_at = 0
+
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                if "episode" in info:
+                    self.returns.append(float(info["episode"]["r"]))
+            return True
+
+        def _on_rollout_end(self) -> None:
+            steps = self.num_timesteps
+            row = {
+                "steps": steps,
+                "wall_s": time.perf_counter() - start_wall,
+                "cpu_s_learner": time.process_time() - start_cpu,
+                "cpu_s_envs": sum(_cpu_s(pid) for pid in workers),
+                "load_average": os.getloadavg(),
+                "episodes": len(self.returns),
+                "return_mean_last_20": float(np.mean(self.returns[-20:]))
+                if self.returns
+                else math.nan,
+            }
+            progress.append(row)
+            (WORK / "progress.json").write_text(json.dumps(progress, indent=1) + "\n")
+            if steps - self.saved_at >= args.checkpoint_every:
+                model.policy.save(str(WORK / f"policy_{steps}.pt"))
+                self.saved_at = steps
+
+    callback = Progress()
+    model.learn(total_timesteps=args.steps, callback=callback)
+    wall, learner_cpu = time.perf_counter() - start_wall, time.process_time() - start_cpu
+    env_cpu = sum(_cpu_s(pid) for pid in workers)
+    path = WORK / "policy_final.pt"
+    model.policy.save(str(path))
+    env.close()
+    size_mb = path.stat().st_size / 2**20
+    if size_mb < MODEL_LIMIT_MB and not args.smoke:
+        MODEL.write_bytes(path.read_bytes())
+    report = {
+        "commit": commit(),
+        "machine": machine(),
+        "steps": model.num_timesteps,
+        "envs": args.envs,
+        "n_steps": args.n_steps,
+        "seed": args.seed,
+        "budget": [BUDGET.prior, BUDGET.exploration, BUDGET.mapping],
+        "wall_s": wall,
+        "cpu_s_learner": learner_cpu,
+        "cpu_s_envs": env_cpu,
+        "cpu_s_children_rusage": resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
+        + resource.getrusage(resource.RUSAGE_CHILDREN).ru_stime,
+        "steps_per_s": model.num_timesteps / wall,
+        "load_average_end": os.getloadavg(),
+        "episodes": len(callback.returns),
+        "returns": callback.returns,
+        "progress": progress,
+        "model_mb": size_mb,
+        "model_in_git": size_mb < MODEL_LIMIT_MB,
+        "torch": torch.__version__,
+    }
+    out = WORK / "training_smoke.json" if args.smoke else TRAINING
+    out.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+    print(
+        f"{model.num_timesteps} steps in {wall:.0f} s ({model.num_timesteps / wall:.1f} steps/s); "
+        f"CPU learner {learner_cpu:.0f} s, envs {env_cpu:.0f} s; model {size_mb:.2f} MB; "
+        f"load {os.getloadavg()}; wrote {out}"
+    )
+
+
+# ---------------------------------------------------------------------- evaluation
+
+
+def plates(sets: Sequence[str]) -> dict[str, dict[str, BeadConfiguration]]:
+    """The plates by set: ``bundled`` (c01-c10) and ``heldout`` (the third held-out set)."""
+    chosen: dict[str, dict[str, BeadConfiguration]] = {}
+    if "bundled" in sets:
+        chosen["bundled"] = {p.stem: BeadConfiguration.read(p) for p in bundled_configurations()}
+    if "heldout" in sets:
+        chosen["heldout"] = third_heldout_set(per_family=1, lone_per_family=4)
+    return chosen
+
+
+def policy_named(name: str, model: Path) -> tuple[Policy, EmbeddedBeadsEnv]:
+    """The policy ``name`` and an env at the defaults with the settings it runs with."""
+    if name in ("ppo", "ppo-mean"):
+        return load_policy(model, sample=name == "ppo"), EmbeddedBeadsEnv(budget=BUDGET)
+    spec = PolicySpec(name)
+    env = EmbeddedBeadsEnv(budget=BUDGET)
+    return spec.build(), EmbeddedBeadsEnv(budget=BUDGET, settings=spec.settings(env.settings))
+
+
+def episode(
+    env: EmbeddedBeadsEnv, policy: Policy, configuration: BeadConfiguration, seed: int
+) -> dict[str, Any]:
+    """One episode through `PolicyAgent`; the full metrics at each checkpoint, and the presses."""
+    env.reset(seed=seed, options={"configuration": configuration})
+    agent = PolicyAgent(policy)
+    agent.begin(env)
+    marks = {BUDGET.prior + k: k for k in MARKS}
+    metrics: dict[str, dict[str, float]] = {}
+    start, done = time.perf_counter(), False
+    while not done:
+        _, _, done, _, _ = env.step(agent.act(env))
+        k = marks.get(len(env.episode.presses))
+        if k is not None:
+            with env.blas_limit():
+                measured = env.episode.measure(last=True)
+            assert measured is not None
+            metrics[str(k)] = {name: float(measured[name]) for name in METRICS}
+    return {
+        "metrics": metrics,
+        "presses": np.asarray(env.episode.presses, dtype=float).reshape(-1, 2).tolist(),
+        "wall_s": time.perf_counter() - start,
+    }
+
+
+def evaluate(args: argparse.Namespace) -> None:
+    """Run the policies on the plates and seeds; merge the episodes into learn.json."""
+    report = json.loads(EVALUATION.read_text()) if EVALUATION.is_file() else {"episodes": {}}
+    chosen = plates(args.sets.split(","))
+    model = Path(args.model)
+    for name in args.policies.split(","):
+        policy, env = policy_named(name, model)
+        episodes = report["episodes"].setdefault(name, {})
+        start = time.perf_counter()
+        for set_name, set_plates in chosen.items():
+            for plate_name, configuration in set_plates.items():
+                for seed in range(args.seeds):
+                    key = f"{set_name}/{plate_name}/{seed}"
+                    if key not in episodes:
+                        episodes[key] = episode(env, policy, configuration, seed)
+            EVALUATION.write_text(json.dumps(report) + "\n", encoding="utf-8")
+        env.close()
+        print(f"{name}: {len(episodes)} episodes, {time.perf_counter() - start:.0f} s")
+    report["commit"], report["machine"] = commit(), machine()
+    report["load_average_end"] = os.getloadavg()
+    EVALUATION.write_text(json.dumps(report) + "\n", encoding="utf-8")
+
+
+# ---------------------------------------------------------------------- report
+
+
+def paired(report: dict[str, Any], first: str, second: str, set_name: str, k: int) -> str:
+    """``won/pairs (share), p`` of ``first`` against ``second`` on AP at +k (Wilcoxon)."""
+    from scipy import stats
+
+    a_eps, b_eps = report["episodes"].get(first, {}), report["episodes"].get(second, {})
+    keys = sorted(key for key in a_eps if key in b_eps and key.startswith(f"{set_name}/"))
+    a = np.array([a_eps[key]["metrics"][str(k)]["ap_clusters"] for key in keys])
+    b = np.array([b_eps[key]["metrics"][str(k)]["ap_clusters"] for key in keys])
+    if not keys:
+        return "-"
+    won = int(np.sum(a > b))
+    p = math.nan if np.all(a == b) else float(stats.wilcoxon(a, b, zero_method="wilcox").pvalue)
+    return f"{won}/{len(keys)} ({won / len(keys):.0%}), mean {np.mean(a - b):+.3f}, p={p:.2g}"
+
+
+def tables(report: dict[str, Any]) -> str:
+    """BENCHMARKS.md's block: per set, the checkpoint means and the paired tests."""
+    lines = []
+    names = list(report["episodes"])
+    for set_name in ("bundled", "heldout"):
+        lines += [
+            "",
+            f"**{set_name}**",
+            "",
+            "| policy | episodes | " + " | ".join(f"AP +{k}" for k in MARKS) + " | IoU +16 | "
+            f"groups +16 | groups +{MARKS[-1]} |",
+            "|---|---|" + "---|" * (len(MARKS) + 3),
+        ]
+        for name in names:
+            eps = [e for key, e in report["episodes"][name].items() if key.startswith(set_name)]
+            if not eps:
+                continue
+
+            def mean(metric: str, k: int, eps: list[dict[str, Any]] = eps) -> str:
+                values = [e["metrics"][str(k)][metric] for e in eps]
+                return f"{np.nanmean(values):.3f}" if values else "-"
+
+            cells = [mean("ap_clusters", k) for k in MARKS]
+            cells += [mean("iou_clusters", 16), mean("recall_groups", 16)]
+            cells += [mean("recall_groups", MARKS[-1])]
+            lines.append(f"| {name} | {len(eps)} | " + " | ".join(cells) + " |")
+        if "ppo" in names:
+            lines += [
+                "",
+                "| ppo against | " + " | ".join(f"AP +{k}: won, mean, p" for k in MARKS) + " |",
+                "|---|" + "---|" * len(MARKS),
+            ]
+            for other in (n for n in names if n != "ppo"):
+                cells = [paired(report, "ppo", other, set_name, k) for k in MARKS]
+                lines.append(f"| {other} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def report_command(args: argparse.Namespace) -> None:
+    """Print the tables and write them into BENCHMARKS.md's generated block."""
+    report = json.loads(EVALUATION.read_text())
+    body = tables(report)
+    head = (
+        f"Written by `benchmarks/learn.py report` at commit `{commit()}`; machine: {machine()}.\n"
+        f"Budget {BUDGET.prior} + {BUDGET.exploration} + {BUDGET.mapping}, the env's defaults "
+        "(fast reward, staged refit, computed relief; `search-footprint` with its fixes), "
+        "through `PolicyAgent`; pairs are plate x seed."
+    )
+    print(head + "\n" + body)
+    if not args.no_write:
+        write_generated(ROOT / "BENCHMARKS.md", head + "\n" + body, "benchmarks/learn.py")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    learn = commands.add_parser("train", help="train PPO in the vector env")
+    learn.add_argument("--steps", type=int, default=200_000, help="env steps (default 200000)")
+    learn.add_argument("--envs", type=int, default=2, help="env processes (default 2)")
+    learn.add_argument("--n-steps", type=int, default=1024, help="steps per env per rollout")
+    learn.add_argument("--seed", type=int, default=0, help="seed of PPO and of the plates")
+    learn.add_argument("--checkpoint-every", type=int, default=20_480, help="steps")
+    learn.add_argument("--smoke", action="store_true", help="a short run: nothing in results/")
+    judge = commands.add_parser("evaluate", help="run the policies through PolicyAgent")
+    judge.add_argument("--policies", default="ppo,ppo-mean,random,search-footprint")
+    judge.add_argument("--sets", default="bundled,heldout")
+    judge.add_argument("--seeds", type=int, default=3, help="seeds 0 .. n-1 (default 3)")
+    judge.add_argument(
+        "--model",
+        default=str(MODEL if MODEL.is_file() else WORK / "policy_final.pt"),
+        help="the policy file of ppo (default: results/ppo_policy.pt, else runs/learn's final)",
+    )
+    write = commands.add_parser("report", help="tables and the paired tests")
+    write.add_argument("--no-write", action="store_true", help="print only")
+    args = parser.parse_args()
+    {"train": train, "evaluate": evaluate, "report": report_command}[args.command](args)
+
+
+if __name__ == "__main__":
+    main()
