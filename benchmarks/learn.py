@@ -367,27 +367,77 @@ def episode(
     }
 
 
+def _merge(name: str, episodes: dict[str, Any], extra: dict[str, Any]) -> None:
+    """Write ``name``'s episodes into learn.json, keeping the other policies' as they are now.
+
+    The file is read again just before each write, so evaluations of different policies may
+    run in parallel processes.
+    """
+    report = json.loads(EVALUATION.read_text()) if EVALUATION.is_file() else {}
+    report.setdefault("episodes", {})[name] = episodes
+    report.setdefault("runs", {})[name] = extra
+    EVALUATION.write_text(json.dumps(report) + "\n", encoding="utf-8")
+
+
 def evaluate(args: argparse.Namespace) -> None:
     """Run the policies on the plates and seeds; merge the episodes into learn.json."""
-    report = json.loads(EVALUATION.read_text()) if EVALUATION.is_file() else {"episodes": {}}
+    done = json.loads(EVALUATION.read_text()) if EVALUATION.is_file() else {}
     chosen = plates(args.sets.split(","))
     model = Path(args.model)
     for name in args.policies.split(","):
         policy, env = policy_named(name, model)
-        episodes = report["episodes"].setdefault(name, {})
-        start = time.perf_counter()
+        episodes = dict(done.get("episodes", {}).get(name, {}))
+        start, cpu = time.perf_counter(), time.process_time()
         for set_name, set_plates in chosen.items():
             for plate_name, configuration in set_plates.items():
                 for seed in range(args.seeds):
                     key = f"{set_name}/{plate_name}/{seed}"
                     if key not in episodes:
                         episodes[key] = episode(env, policy, configuration, seed)
-            EVALUATION.write_text(json.dumps(report) + "\n", encoding="utf-8")
+            extra = {
+                "commit": commit(),
+                "machine": machine(),
+                "model": str(model) if name.startswith("ppo") else None,
+                "wall_s": time.perf_counter() - start,
+                "cpu_s": time.process_time() - cpu,
+                "load_average_end": os.getloadavg(),
+            }
+            _merge(name, episodes, extra)
         env.close()
         print(f"{name}: {len(episodes)} episodes, {time.perf_counter() - start:.0f} s")
-    report["commit"], report["machine"] = commit(), machine()
-    report["load_average_end"] = os.getloadavg()
-    EVALUATION.write_text(json.dumps(report) + "\n", encoding="utf-8")
+
+
+def stopped(args: argparse.Namespace) -> None:
+    """A training stopped at a checkpoint: its progress as learn_training.json, its policy kept.
+
+    The policy file goes to benchmarks/results/ when it is under 5 MB.
+    """
+    progress = json.loads((WORK / "progress.json").read_text())
+    path = WORK / f"policy_{args.checkpoint}.pt"
+    row = next(r for r in progress if r["steps"] == args.checkpoint)
+    size_mb = path.stat().st_size / 2**20
+    if size_mb < MODEL_LIMIT_MB:
+        MODEL.write_bytes(path.read_bytes())
+    report = {
+        "commit": commit(),
+        "machine": machine(),
+        "stopped_at_checkpoint": args.checkpoint,
+        "steps_target": args.target,
+        "steps": row["steps"],
+        "envs": args.envs,
+        "budget": [BUDGET.prior, BUDGET.exploration, BUDGET.mapping],
+        "wall_s": row["wall_s"],
+        "cpu_s_learner": row["cpu_s_learner"],
+        "cpu_s_envs": row["cpu_s_envs"],
+        "steps_per_s": row["steps"] / row["wall_s"],
+        "env_cpu_ms_per_step": 1000.0 * row["cpu_s_envs"] / row["steps"],
+        "learner_cpu_ms_per_step": 1000.0 * row["cpu_s_learner"] / row["steps"],
+        "progress": progress,
+        "model_mb": size_mb,
+        "model_in_git": size_mb < MODEL_LIMIT_MB,
+    }
+    TRAINING.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+    print(f"wrote {TRAINING}; policy {size_mb:.2f} MB")
 
 
 # ---------------------------------------------------------------------- report
@@ -408,18 +458,45 @@ def paired(report: dict[str, Any], first: str, second: str, set_name: str, k: in
     return f"{won}/{len(keys)} ({won / len(keys):.0%}), mean {np.mean(a - b):+.3f}, p={p:.2g}"
 
 
+def press_pattern(presses: np.ndarray, workspace: Workspace, upto: int) -> dict[str, float]:
+    """Where the first ``upto`` presses went: spacing, the rim's share, the spread over the plate.
+
+    ``nearest_mm``: median distance from each press to the nearest earlier one; ``rim``: share
+    within 5 mm of the workspace's edge; ``cells``: share of the 20 x 6 cells of 15 mm that got
+    a press.
+    """
+    xy = presses[:upto]
+    gaps = [float(np.min(np.hypot(*(xy[:i] - xy[i]).T))) for i in range(1, len(xy))]
+    margin = 5.0
+    rim = (
+        (xy[:, 0] < workspace.x_min + margin)
+        | (xy[:, 0] > workspace.x_max - margin)
+        | (xy[:, 1] < workspace.y_min + margin)
+        | (xy[:, 1] > workspace.y_max - margin)
+    )
+    unit = workspace.to_unit(xy)
+    cells = {(min(int(u * 20), 19), min(int(v * 6), 5)) for u, v in unit}
+    return {
+        "nearest_mm": float(np.median(gaps)) if gaps else math.nan,
+        "rim": float(np.mean(rim)),
+        "cells": len(cells) / 120.0,
+    }
+
+
 def tables(report: dict[str, Any]) -> str:
     """BENCHMARKS.md's block: per set, the checkpoint means and the paired tests."""
     lines = []
     names = list(report["episodes"])
+    workspace = EmbeddedBeadsEnv(budget=BUDGET).workspace
     for set_name in ("bundled", "heldout"):
         lines += [
             "",
             f"**{set_name}**",
             "",
             "| policy | episodes | " + " | ".join(f"AP +{k}" for k in MARKS) + " | IoU +16 | "
-            f"groups +16 | groups +{MARKS[-1]} |",
-            "|---|---|" + "---|" * (len(MARKS) + 3),
+            f"groups +16 | groups +{MARKS[-1]} | first 24 presses: nearest earlier, mm | "
+            "on the rim | 15 mm cells pressed |",
+            "|---|---|" + "---|" * (len(MARKS) + 6),
         ]
         for name in names:
             eps = [e for key, e in report["episodes"][name].items() if key.startswith(set_name)]
@@ -433,6 +510,13 @@ def tables(report: dict[str, Any]) -> str:
             cells = [mean("ap_clusters", k) for k in MARKS]
             cells += [mean("iou_clusters", 16), mean("recall_groups", 16)]
             cells += [mean("recall_groups", MARKS[-1])]
+            upto = BUDGET.prior + 16
+            pattern = [press_pattern(np.array(e["presses"]), workspace, upto) for e in eps]
+            cells += [
+                f"{np.nanmedian([q['nearest_mm'] for q in pattern]):.1f}",
+                f"{np.mean([q['rim'] for q in pattern]):.0%}",
+                f"{np.mean([q['cells'] for q in pattern]):.0%}",
+            ]
             lines.append(f"| {name} | {len(eps)} | " + " | ".join(cells) + " |")
         if "ppo" in names:
             lines += [
@@ -480,10 +564,15 @@ def main() -> None:
         default=str(MODEL if MODEL.is_file() else WORK / "policy_final.pt"),
         help="the policy file of ppo (default: results/ppo_policy.pt, else runs/learn's final)",
     )
+    stop = commands.add_parser("stopped", help="a training stopped at a checkpoint: its record")
+    stop.add_argument("--checkpoint", type=int, required=True, help="the checkpoint's steps")
+    stop.add_argument("--target", type=int, default=200_000, help="the steps it was to take")
+    stop.add_argument("--envs", type=int, default=2, help="env processes it ran")
     write = commands.add_parser("report", help="tables and the paired tests")
     write.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args()
-    {"train": train, "evaluate": evaluate, "report": report_command}[args.command](args)
+    commands_run = {"train": train, "evaluate": evaluate, "stopped": stopped}
+    {**commands_run, "report": report_command}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -227,9 +227,14 @@ def vector(
         vec.reset(seed=[seed + i for i in range(envs)], options=C01)
         vec.action_space.seed(seed)
         start, steps, done = time.perf_counter(), 0, np.zeros(envs, dtype=bool)
-        times, cpu = [], []
+        times, cpu, resets = [], [], 0
         while not done.all():
             _, _, terminated, _, info = vec.step(vec.action_space.sample())
+            if "step_s" not in info:
+                # Gymnasium 1.4 without shared memory: the first step after an explicit reset
+                # of a finished vector autoresets every copy again instead of stepping it.
+                resets += 1
+                continue
             times.append(info["step_s"])
             cpu.append(info["step_cpu_s"])
             steps += envs
@@ -239,6 +244,7 @@ def vector(
             "steps_per_s": steps / wall,
             "envs": envs,
             "wall_s": wall,
+            "autoreset_calls": resets,
             "in_steps_s": per_step.sum(axis=0).tolist(),  # each copy's own work
             "cpu_ms_per_step": 1000.0 * float(np.mean(cpu)),  # each copy's CPU in its steps
             "slowest_copy_s": float(per_step.max(axis=1).sum()),  # what lock-step waits for
@@ -341,16 +347,15 @@ def main() -> None:
         "fast": ("paper, fast reward", FAST, False),
         "staged": ("fast reward, staged refit, rangefinder", STAGED, False),
     }
-    rows: dict[str, Any] = {}
-    for group in groups:
+    for group in groups:  # each group is written as soon as it is measured
         if group in settings:
             label, kwargs, full = settings[group]
-            rows[label] = rows_of(kwargs, args.seed, args.repeats, full)
+            write({label: rows_of(kwargs, args.seed, args.repeats, full)}, args, "speed_env")
         elif group == "vector":
-            rows["vector (defaults)"] = vector_rows(args.seed, args.repeats)
+            rows = vector_rows(args.seed, args.repeats)
+            write({"vector (defaults)": rows}, args, "speed_env")
         elif group == "relief":
-            rows["relief (random, new plates)"] = relief_rows(args.seed)
-    write(rows, args, "speed_env")
+            write({"relief (random, new plates)": relief_rows(args.seed)}, args, "speed_env")
 
 
 def write(rows: dict[str, Any], args: argparse.Namespace, name: str) -> None:
