@@ -384,9 +384,13 @@ def evaluate(args: argparse.Namespace) -> None:
     done = json.loads(EVALUATION.read_text()) if EVALUATION.is_file() else {}
     chosen = plates(args.sets.split(","))
     model = Path(args.model)
-    for name in args.policies.split(","):
+    names = args.policies.split(",")
+    if args.store_as and len(names) != 1:
+        raise SystemExit("--store-as names one policy's results: give one policy")
+    for name in names:
         policy, env = policy_named(name, model)
-        episodes = dict(done.get("episodes", {}).get(name, {}))
+        stored = args.store_as or name
+        episodes = dict(done.get("episodes", {}).get(stored, {}))
         start, cpu = time.perf_counter(), time.process_time()
         for set_name, set_plates in chosen.items():
             for plate_name, configuration in set_plates.items():
@@ -402,9 +406,9 @@ def evaluate(args: argparse.Namespace) -> None:
                 "cpu_s": time.process_time() - cpu,
                 "load_average_end": os.getloadavg(),
             }
-            _merge(name, episodes, extra)
+            _merge(stored, episodes, extra)
         env.close()
-        print(f"{name}: {len(episodes)} episodes, {time.perf_counter() - start:.0f} s")
+        print(f"{stored}: {len(episodes)} episodes, {time.perf_counter() - start:.0f} s")
 
 
 def stopped(args: argparse.Namespace) -> None:
@@ -518,15 +522,20 @@ def tables(report: dict[str, Any]) -> str:
                 f"{np.mean([q['cells'] for q in pattern]):.0%}",
             ]
             lines.append(f"| {name} | {len(eps)} | " + " | ".join(cells) + " |")
-        if "ppo" in names:
+        learned = [n for n in names if n.startswith("ppo")]
+        others = [n for n in names if not n.startswith("ppo")]
+        if learned and others:
             lines += [
                 "",
-                "| ppo against | " + " | ".join(f"AP +{k}: won, mean, p" for k in MARKS) + " |",
+                "| paired (AP) | "
+                + " | ".join(f"+{k}: won, mean difference, p" for k in MARKS)
+                + " |",
                 "|---|" + "---|" * len(MARKS),
             ]
-            for other in (n for n in names if n != "ppo"):
-                cells = [paired(report, "ppo", other, set_name, k) for k in MARKS]
-                lines.append(f"| {other} | " + " | ".join(cells) + " |")
+            for first in learned:
+                for other in others:
+                    cells = [paired(report, first, other, set_name, k) for k in MARKS]
+                    lines.append(f"| {first} against {other} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -535,11 +544,22 @@ def report_command(args: argparse.Namespace) -> None:
     report = json.loads(EVALUATION.read_text())
     body = tables(report)
     head = (
-        f"Written by `benchmarks/learn.py report` at commit `{commit()}`; machine: {machine()}.\n"
+        f"Written by `benchmarks/learn.py report` at commit `{commit()}`; machine: {machine()}.\n\n"
         f"Budget {BUDGET.prior} + {BUDGET.exploration} + {BUDGET.mapping}, the env's defaults "
         "(fast reward, staged refit, computed relief; `search-footprint` with its fixes), "
-        "through `PolicyAgent`; pairs are plate x seed."
+        "through `PolicyAgent`; pairs are plate x seed (seeds 0-2), Wilcoxon signed-rank."
     )
+    if TRAINING.is_file():
+        run = json.loads(TRAINING.read_text())
+        stop = run.get("stopped_at_checkpoint")
+        head += (
+            f" Training: {run['steps']:,} steps"
+            + (f" (stopped at a checkpoint, of {run['steps_target']:,})" if stop else "")
+            + f" in {run['wall_s'] / 60:.0f} min over {run['envs']} env processes "
+            f"({run['steps'] / run['wall_s']:.1f} steps/s), CPU {run['cpu_s_envs'] / 60:.0f} min "
+            f"in the envs and {run['cpu_s_learner'] / 60:.1f} min in the learner; policy file "
+            f"{run['model_mb']:.2f} MB."
+        )
     print(head + "\n" + body)
     if not args.no_write:
         write_generated(ROOT / "BENCHMARKS.md", head + "\n" + body, "benchmarks/learn.py")
@@ -568,6 +588,7 @@ def main() -> None:
     stop.add_argument("--checkpoint", type=int, required=True, help="the checkpoint's steps")
     stop.add_argument("--target", type=int, default=200_000, help="the steps it was to take")
     stop.add_argument("--envs", type=int, default=2, help="env processes it ran")
+    judge.add_argument("--store-as", help="store one policy's episodes under this name")
     write = commands.add_parser("report", help="tables and the paired tests")
     write.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args()
