@@ -455,6 +455,8 @@ def paired(report: dict[str, Any], first: str, second: str, set_name: str, k: in
     keys = sorted(key for key in a_eps if key in b_eps and key.startswith(f"{set_name}/"))
     a = np.array([a_eps[key]["metrics"][str(k)]["ap_clusters"] for key in keys])
     b = np.array([b_eps[key]["metrics"][str(k)]["ap_clusters"] for key in keys])
+    both = np.isfinite(a) & np.isfinite(b)  # AP is undefined on a plate without beads
+    a, b, keys = a[both], b[both], [key for key, ok in zip(keys, both, strict=True) if ok]
     if not keys:
         return "-"
     won = int(np.sum(a > b))

@@ -201,7 +201,7 @@ def test_learn_sees_through_policy_agent_what_it_saw_in_training(monkeypatch):
         np.testing.assert_allclose(obs["position"], expected["position"], rtol=0, atol=1e-12)
         obs, *_ = env.step(rng.uniform(-1, 1, 2))
     assert obs["probability"].shape == (19, 61)
-    assert 0.0 <= obs["variance"].min() and obs["variance"].max() <= 1.0
+    assert obs["variance"].min() >= 0.0 and obs["variance"].max() <= 1.0
 
 
 def test_learned_policy_presses_at_its_action_and_samples_from_the_episode_seed(monkeypatch):
