@@ -32,6 +32,86 @@ def test_every_script_imports(name, monkeypatch):
     assert name == "common" or callable(module.main)
 
 
+SMALL_SENSOR = {"image_px": 128, "mm_per_px": 0.275, "contact_px": 64}
+
+
+def _learning_env(learn, **kw):
+    from palpate.sim.env import EmbeddedBeadsEnv
+
+    return EmbeddedBeadsEnv(budget=learn.BUDGET, sensor=SMALL_SENSOR, deformation_px=32, **kw)
+
+
+def test_learn_sees_through_policy_agent_what_it_saw_in_training(monkeypatch):
+    """The network's input built from a planning state is the wrapped env's observation."""
+    learn = _load("learn", monkeypatch)
+    env = learn.Features(_learning_env(learn))
+    obs, _ = env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for step in range(10):
+        base = env.unwrapped
+        expected = learn.state_features(base.planning_state, base.variance_high)
+        assert obs in env.observation_space and set(obs) == set(expected)
+        for key in ("probability", "variance"):
+            np.testing.assert_array_equal(obs[key], expected[key])
+        assert int(obs["presses"]) == int(expected["presses"]) == step
+        np.testing.assert_allclose(obs["position"], expected["position"], rtol=0, atol=1e-12)
+        obs, *_ = env.step(rng.uniform(-1, 1, 2))
+    assert obs["probability"].shape == (19, 61)
+    assert obs["variance"].min() >= 0.0 and obs["variance"].max() <= 1.0
+
+
+def test_learned_policy_presses_at_its_action_and_samples_from_the_episode_seed(monkeypatch):
+    from palpate.sim.agent import run_policy
+
+    learn = _load("learn", monkeypatch)
+    mean, std = np.array([0.5, -0.25]), np.array([0.3, 0.3])
+    env = _learning_env(learn)
+    fixed = learn.LearnedPolicy(lambda obs: (mean, std), env.variance_high, sample=False)
+    rollout = run_policy(env, fixed, seed=1)
+    expected = env.workspace.from_unit(((mean + 1) / 2).reshape(1, 2))[0]
+    np.testing.assert_allclose(rollout.presses, np.tile(expected, (learn.BUDGET.total, 1)))
+    sampled = [
+        run_policy(env, learn.LearnedPolicy(lambda o: (mean, std), 400.0), seed=s).presses
+        for s in (2, 2, 3)
+    ]
+    np.testing.assert_array_equal(sampled[0], sampled[1])
+    assert not np.array_equal(sampled[0], sampled[2])
+    spread = (env.workspace.to_unit(sampled[0]) * 2 - 1).std(axis=0)
+    assert np.all(np.abs(spread - 0.3) < 0.12)  # std 0.3 around the mean, few clipped
+
+
+def test_learn_loads_a_trained_network_and_acts_as_sb3_does(monkeypatch, tmp_path):
+    pytest.importorskip("stable_baselines3")  # the learn extra (torch): not in CI
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    learn = _load("learn", monkeypatch)
+    wrapped = learn.Features(_learning_env(learn))
+    model = PPO(
+        "MultiInputPolicy",
+        DummyVecEnv([lambda: wrapped]),
+        n_steps=8,
+        batch_size=8,
+        n_epochs=1,
+        seed=0,
+        device="cpu",
+    )
+    model.learn(total_timesteps=8)
+    path = tmp_path / "policy.pt"
+    model.policy.save(str(path))
+    policy = learn.load_policy(path, sample=False)
+    obs, _ = wrapped.reset(seed=3)
+    for _ in range(3):
+        action, _ = model.predict(obs, deterministic=True)
+        state = wrapped.unwrapped.planning_state
+        x, y = policy.choose(state)
+        unit = (np.clip(action, -1, 1) + 1) / 2
+        np.testing.assert_allclose(
+            (x, y), wrapped.unwrapped.workspace.from_unit(unit.reshape(1, 2))[0], atol=1e-5
+        )
+        obs, *_ = wrapped.step(action)
+
+
 def test_storage_encodings_measure_and_the_stored_one_is_exact(monkeypatch):
     storage = _load("storage", monkeypatch)
     reference = np.full((64, 64), 20.0, dtype=np.float32)
@@ -174,83 +254,3 @@ def test_heldout_stages_run_the_first_methods_and_the_best_alone_on_the_empty_pl
     assert single == [("", methods, ["b"])]  # the fresh set's run, as it was
     assert heldout.SETS["new"].seed != heldout.SETS["third"].seed
     assert heldout.SETS["new"].script == "benchmarks/heldout.py"  # its block stays where it was
-
-
-SMALL_SENSOR = {"image_px": 128, "mm_per_px": 0.275, "contact_px": 64}
-
-
-def _learning_env(learn, **kw):
-    from palpate.sim.env import EmbeddedBeadsEnv
-
-    return EmbeddedBeadsEnv(budget=learn.BUDGET, sensor=SMALL_SENSOR, deformation_px=32, **kw)
-
-
-def test_learn_sees_through_policy_agent_what_it_saw_in_training(monkeypatch):
-    """The network's input built from a planning state is the wrapped env's observation."""
-    learn = _load("learn", monkeypatch)
-    env = learn.Features(_learning_env(learn))
-    obs, _ = env.reset(seed=4)
-    rng = np.random.default_rng(0)
-    for step in range(10):
-        base = env.unwrapped
-        expected = learn.state_features(base.planning_state, base.variance_high)
-        assert obs in env.observation_space and set(obs) == set(expected)
-        for key in ("probability", "variance"):
-            np.testing.assert_array_equal(obs[key], expected[key])
-        assert int(obs["presses"]) == int(expected["presses"]) == step
-        np.testing.assert_allclose(obs["position"], expected["position"], rtol=0, atol=1e-12)
-        obs, *_ = env.step(rng.uniform(-1, 1, 2))
-    assert obs["probability"].shape == (19, 61)
-    assert obs["variance"].min() >= 0.0 and obs["variance"].max() <= 1.0
-
-
-def test_learned_policy_presses_at_its_action_and_samples_from_the_episode_seed(monkeypatch):
-    from palpate.sim.agent import run_policy
-
-    learn = _load("learn", monkeypatch)
-    mean, std = np.array([0.5, -0.25]), np.array([0.3, 0.3])
-    env = _learning_env(learn)
-    fixed = learn.LearnedPolicy(lambda obs: (mean, std), env.variance_high, sample=False)
-    rollout = run_policy(env, fixed, seed=1)
-    expected = env.workspace.from_unit(((mean + 1) / 2).reshape(1, 2))[0]
-    np.testing.assert_allclose(rollout.presses, np.tile(expected, (learn.BUDGET.total, 1)))
-    sampled = [
-        run_policy(env, learn.LearnedPolicy(lambda o: (mean, std), 400.0), seed=s).presses
-        for s in (2, 2, 3)
-    ]
-    np.testing.assert_array_equal(sampled[0], sampled[1])
-    assert not np.array_equal(sampled[0], sampled[2])
-    spread = (env.workspace.to_unit(sampled[0]) * 2 - 1).std(axis=0)
-    assert np.all(np.abs(spread - 0.3) < 0.12)  # std 0.3 around the mean, few clipped
-
-
-def test_learn_loads_a_trained_network_and_acts_as_sb3_does(monkeypatch, tmp_path):
-    pytest.importorskip("stable_baselines3")  # the learn extra (torch): not in CI
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    learn = _load("learn", monkeypatch)
-    wrapped = learn.Features(_learning_env(learn))
-    model = PPO(
-        "MultiInputPolicy",
-        DummyVecEnv([lambda: wrapped]),
-        n_steps=8,
-        batch_size=8,
-        n_epochs=1,
-        seed=0,
-        device="cpu",
-    )
-    model.learn(total_timesteps=8)
-    path = tmp_path / "policy.pt"
-    model.policy.save(str(path))
-    policy = learn.load_policy(path, sample=False)
-    obs, _ = wrapped.reset(seed=3)
-    for _ in range(3):
-        action, _ = model.predict(obs, deterministic=True)
-        state = wrapped.unwrapped.planning_state
-        x, y = policy.choose(state)
-        unit = (np.clip(action, -1, 1) + 1) / 2
-        np.testing.assert_allclose(
-            (x, y), wrapped.unwrapped.workspace.from_unit(unit.reshape(1, 2))[0], atol=1e-5
-        )
-        obs, *_ = wrapped.step(action)
