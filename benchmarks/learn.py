@@ -212,6 +212,14 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _keep_model(path: Path, keep: bool = True) -> float:
+    """Copy a trained policy to MODEL (the one in git) if it is small enough; its size in MB."""
+    size_mb = path.stat().st_size / 2**20
+    if keep and size_mb < MODEL_LIMIT_MB:
+        MODEL.write_bytes(path.read_bytes())
+    return size_mb
+
+
 def train(args: argparse.Namespace) -> None:
     """PPO in a vector of env processes; checkpoints in runs/learn, the policy and a log."""
     import torch
@@ -286,9 +294,7 @@ def train(args: argparse.Namespace) -> None:
     path = WORK / "policy_final.pt"
     model.policy.save(str(path))
     env.close()
-    size_mb = path.stat().st_size / 2**20
-    if size_mb < MODEL_LIMIT_MB and not args.smoke:
-        MODEL.write_bytes(path.read_bytes())
+    size_mb = _keep_model(path, keep=not args.smoke)
     report = {
         "commit": commit(),
         "machine": machine(),
@@ -419,9 +425,7 @@ def stopped(args: argparse.Namespace) -> None:
     progress = json.loads((WORK / "progress.json").read_text())
     path = WORK / f"policy_{args.checkpoint}.pt"
     row = next(r for r in progress if r["steps"] == args.checkpoint)
-    size_mb = path.stat().st_size / 2**20
-    if size_mb < MODEL_LIMIT_MB:
-        MODEL.write_bytes(path.read_bytes())
+    size_mb = _keep_model(path)
     report = {
         "commit": commit(),
         "machine": machine(),
