@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from palpate.explore.errors import DataError
-from palpate.explore.runs.touchcodec import STEP_MM, exact_field32
+from palpate.explore.runs.touchcodec import STEP_MM, exact_field32, second_differences32
 
 __all__ = [
     "DECODE",
@@ -83,9 +83,7 @@ def encode_residual(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.n
         as +0.0 and are -0.0 (`decode_residual`'s ``negative_zeros``).
     """
     kind, wrapped, zeros = exact_field32(depth, reference)  # int32 modulo 2**32
-    rows = np.diff(wrapped, n=2, axis=0, prepend=np.zeros((2, wrapped.shape[1]), np.int32))
-    residual = np.diff(rows, n=2, axis=1, prepend=np.zeros((wrapped.shape[0], 2), np.int32))
-    return kind, _zigzag(residual), zeros.astype(np.int64)
+    return kind, _zigzag(second_differences32(wrapped)), zeros.astype(np.int64)
 
 
 def decode_residual(

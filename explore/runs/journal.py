@@ -160,7 +160,6 @@ class RunDirectory:
         self._reference: np.ndarray | None = None
         self._valid: np.ndarray | None = None
         self._digests: dict[int, str] = {}  # of the touch files this object wrote, by press
-        self._planes: bool | None = None  # a version 2 run's packing (see `_packs_planes`)
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -255,7 +254,7 @@ class RunDirectory:
     ) -> None:
         """Record press ``index`` (synced to disk before returning)."""
         version = self.config.get("version", RUN_FORMAT_VERSION)
-        compact, packed = version >= 2, version >= 3 or self._packs_planes(index)
+        compact, packed = version >= 2, version >= 3
         arrays: dict[str, np.ndarray] = {
             "position": np.array([touch.x, touch.y]),
             "geometry": np.array([touch.mm_per_px, touch.rotation_deg, touch.press_depth_mm]),
@@ -280,22 +279,6 @@ class RunDirectory:
         data = npz_bytes(arrays, *_touch_compression(compact, save_images), stored=stored)
         fsync_write(self.touch_path(index), data)
         self._digests[index] = _digest(data)  # its step record carries it: no read back
-
-    def _packs_planes(self, index: int) -> bool:
-        """Whether a version 2 run's first press packs its planes one by one (as format 3 does).
-
-        Such runs were written for a while before format 3 existed; a resume keeps their
-        packing, so that the directory stays of one packing.
-        """
-        if self.config.get("version") != 2 or index == 0:
-            return False
-        if self._planes is None:
-            try:
-                with zipfile.ZipFile(self.touch_path(0)) as archive:
-                    self._planes = f"{PLANES_KEY}.npy" in archive.namelist()
-            except (OSError, zipfile.BadZipFile):
-                return False  # no readable first press: the version's own packing
-        return self._planes
 
     def _run_images(self, touch: Touch) -> tuple[np.ndarray, np.ndarray]:
         """The run's reference image and valid mask; the first press with images writes them."""

@@ -36,6 +36,7 @@ __all__ = [
     "encode_points",
     "exact_field",
     "exact_field32",
+    "second_differences32",
 ]
 
 CODE_KEY = "depth_code"  # the byte planes as one array (the first packing: whole-member bzip2)
@@ -72,7 +73,7 @@ def encode_depth(
         info = {"kind": kind, "shape": list(depth.shape), "bytes": width}
         return {CODE_KEY: planes, _INFO_KEY: np.array(json.dumps(info))}
     kind, field32, zeros = _field32(depth, reference)
-    blobs = _map(_compress_plane, list(_planes32(_second_differences32(field32))))
+    blobs = _map(_compress_plane, list(_planes32(second_differences32(field32))))
     packed_info: dict[str, Any] = {
         "kind": kind,
         "shape": list(depth.shape),
@@ -317,8 +318,8 @@ def _integrate(residual: np.ndarray) -> np.ndarray:
     return np.cumsum(np.cumsum(field, axis=0), axis=0)
 
 
-def _second_differences32(field: np.ndarray) -> np.ndarray:
-    """`_second_differences` of an int32 field, wrapping: `_integrate32` inverts it mod 2**32."""
+def second_differences32(field: np.ndarray) -> np.ndarray:
+    """Second differences of an int32 (H, W) field along both axes, wrapping (mod 2**32)."""
     rows = np.diff(field, n=2, axis=0, prepend=np.zeros((2, field.shape[1]), np.int32))
     return np.diff(rows, n=2, axis=1, prepend=np.zeros((field.shape[0], 2), np.int32))
 

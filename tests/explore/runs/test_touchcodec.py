@@ -259,21 +259,6 @@ def test_a_version_2_episode_resumed_stays_version_2_and_ends_as_it_would_have(
     np.testing.assert_array_equal(again.final.probability, first.final.probability)
 
 
-def test_a_version_2_run_whose_planes_are_packed_one_by_one_keeps_that_packing(tmp_path):
-    # Written by palpate between the packed planes and format 3: one packing per directory.
-    rig = DiscRig(cluster_centres(), noise_mm=0.2)
-    run = RunDirectory.create(tmp_path / "run", {"seed": 0})
-    first = rig.press(30.0, 20.0)
-    run.write_touch(0, first, perceive(first), save_images=True)
-    config = json.loads((tmp_path / "run" / "run.json").read_text())
-    (tmp_path / "run" / "run.json").write_text(json.dumps({**config, "version": 2}))
-    again = RunDirectory.open(tmp_path / "run")
-    second = rig.press(150.0, 45.0)
-    again.write_touch(1, second, perceive(second), save_images=True)
-    assert "depth_planes" in _members(again.touch_path(1))
-    assert _same_bits(RunDirectory.open(tmp_path / "run").read_touch(1).depth, second.depth)
-
-
 def test_a_run_of_a_format_this_palpate_does_not_know_is_refused_in_one_line(tmp_path):
     run = RunDirectory.create(tmp_path / "run", {"seed": 0})
     config = json.loads((run.path / "run.json").read_text())
