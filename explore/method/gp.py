@@ -106,7 +106,10 @@ class LaplaceGPC:
 
     Kernel ``theta2^2 exp(-|d|^2 / (2 theta1^2))`` with ``K_f = K + nu I``. Newton runs from
     ``f = 0`` (`fit`) or from the previous mode (`add`, which appends points) for at most
-    ``max_newton`` iterations, stopping when ``max |f_new - f| < newton_tol``.
+    ``max_newton`` iterations, stopping when ``max |f_new - f| < newton_tol``. A solve near a
+    previous one (the next theta of a refit, or the same theta after `add`) first takes chord
+    steps with that solve's factor, which need no factorization; Newton then usually meets its
+    tolerance at its first step.
 
     Args:
         theta: Initial (length_mm, amplitude); also the fixed value when ``optimize`` is False.
@@ -166,6 +169,10 @@ class LaplaceGPC:
         self._posterior: Posterior | None = None
         self._last_a: np.ndarray | None = None
         self._last_eval: Posterior | None = None
+        # The last Newton solves, newest last: the next solve starts from the one nearest its
+        # theta and reuses its Jacobian for chord steps (on the same points or, at the same
+        # theta, on the first of them).
+        self._solves: list[_Solve] = []
 
     # ------------------------------------------------------------------ state
 
@@ -214,6 +221,7 @@ class LaplaceGPC:
             self.
         """
         X, y = _check_data(X, y)
+        self._solves = []
         return self._refit(X, y, np.zeros(X.shape[0]))
 
     def add(self, X: np.ndarray, y: np.ndarray) -> LaplaceGPC:
@@ -362,8 +370,15 @@ class LaplaceGPC:
             K = self._kernel_f(theta)
         y, m = self._y, self.prior_mean(theta)
         a = self._last_a if self._last_a is not None else np.zeros(y.size)
+        near = _nearest(self._solves, theta, y.size)
+        if near is not None and near.a.size == y.size:
+            a = near.a
         f = K @ a
         objective = _psi(a, f, y, m)
+        if near is not None and near.a.size < y.size:
+            near = _grown(near, K, _sigma(f, m)) if near.theta == theta else None
+        if near is not None:
+            a, f, objective = _chord(a, f, objective, K, y, m, near, self.newton_tol)
         converged, iterations = False, 0
         for iterations in range(1, self.max_newton + 1):  # noqa: B007 - used after the loop
             pi = _sigma(f, m)
@@ -389,6 +404,7 @@ class LaplaceGPC:
         lml = objective - float(np.sum(np.log(np.diag(chol))))
         if remember:
             self._last_a = a
+            self._solves = [*self._solves[-(_SOLVES_KEPT - 1) :], _Solve(theta, K, sqrt_w, chol, a)]
         residual = y - _sigma(f, m)
         return Posterior(theta, f, a, sqrt_w, chol, residual, lml, iterations, converged, m)
 
@@ -552,6 +568,105 @@ def _psi(a: np.ndarray, f: np.ndarray, y: np.ndarray, m: float = 0.0) -> float:
 
 
 _MAX_HALVINGS = 30
+_MAX_CHORD_STEPS = 12
+_SOLVES_KEPT = 2  # an L-BFGS-B line search that probes far comes back near the one before
+
+
+@dataclass(frozen=True, eq=False)
+class _Solve:
+    """A Newton solve's end: theta, K_f, W^1/2 and B's factor there, and the mode's ``a``."""
+
+    theta: tuple[float, float]
+    K: np.ndarray
+    sqrt_w: np.ndarray
+    chol: np.ndarray
+    a: np.ndarray
+
+
+def _nearest(solves: list[_Solve], theta: tuple[float, float], n: int) -> _Solve | None:
+    """The kept solve to start a solve on ``n`` points at ``theta`` from.
+
+    The newest when it has fewer points (the data grew since); else the one on ``n`` points
+    nearest ``theta`` in log theta, the newest on a tie.
+    """
+    if solves and solves[-1].a.size < n:
+        return solves[-1]
+    same = [solve for solve in solves if solve.a.size == n]
+    if not same:
+        return None
+    target = np.log(theta)
+    distance = [float(np.max(np.abs(np.log(solve.theta) - target))) for solve in same]
+    return same[len(same) - 1 - int(np.argmin(distance[::-1]))]
+
+
+def _grown(solve: _Solve, K: np.ndarray, pi: np.ndarray) -> _Solve | None:
+    """A solve's Jacobian on the points it had, extended to the points added since.
+
+    At the same theta the old K_f is the leading block of the new one, so B's factor grows by
+    its new rows alone (one triangular solve and a small factorization, O(n^2 k)), with W at the
+    new points from the warm start's ``pi``. None if the new block does not factor (rounding
+    on a nearly singular B): the solve then starts without chord steps.
+    """
+    s_old, chol_old = solve.sqrt_w, solve.chol
+    old, n = s_old.size, K.shape[0]
+    s_new = np.sqrt(pi[old:] * (1.0 - pi[old:]))
+    cross = s_new[:, None] * K[old:, :old] * s_old[None, :]  # B_21, (k, old)
+    lower_21 = linalg.solve_triangular(chol_old, cross.T, lower=True, check_finite=False).T
+    block = s_new[:, None] * K[old:, old:] * s_new[None, :] - lower_21 @ lower_21.T
+    block.flat[:: n - old + 1] += 1.0
+    chol = np.zeros((n, n), order="F")
+    chol[:old, :old] = chol_old
+    chol[old:, :old] = lower_21
+    try:
+        chol[old:, old:] = np.linalg.cholesky(block)
+    except np.linalg.LinAlgError:
+        return None
+    return _Solve(solve.theta, K, np.concatenate([s_old, s_new]), chol, solve.a)
+
+
+def _chord(
+    a: np.ndarray,
+    f: np.ndarray,
+    objective: float,
+    K: np.ndarray,
+    y: np.ndarray,
+    m: float,
+    jacobian: _Solve,
+    tol: float,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Bring the warm start near the mode at K with the previous solve's Jacobian (chord steps).
+
+    The mode solves ``a = y - sigma(m + K a)``; Newton's Jacobian there is ``I + W K``, whose
+    inverse ``I - S B^-1 S K`` (S = W^1/2) the previous solve factored at a nearby theta. Each
+    step reuses that factor (matrix-vector work, no factorization) and contracts the error by
+    about the relative change of K and W since then, so between the close thetas of one refit a
+    few steps leave the mode within a fraction of ``tol``, and Newton's first step then meets
+    its tolerance: one factorization instead of three or four. The steps stop when they stop
+    contracting; a start they did not improve is returned unchanged.
+    """
+    K_old, s_old, chol_old = jacobian.K, jacobian.sqrt_w, jacobian.chol
+    start = a, f, objective
+    previous = math.inf
+    for _ in range(_MAX_CHORD_STEPS):
+        residual = a - (y - _sigma(f, m))
+        delta = residual - s_old * _cho_solve(chol_old, s_old * (K_old @ residual))
+        a_new = a - delta
+        f_new = K @ a_new
+        step = float(np.max(np.abs(f_new - f)))
+        if not step < 0.5 * previous:
+            break  # not contracting: the thetas are too far apart for the old Jacobian
+        a, f = a_new, f_new
+        rate = step / previous if previous < math.inf else 0.5
+        # A contraction by ``rate`` leaves about step * rate / (1 - rate) to go.
+        if step * rate < 0.05 * tol * (1.0 - rate):
+            break
+        previous = step
+    if a is start[0]:
+        return start
+    objective = _psi(a, f, y, m)
+    if not objective >= start[2]:
+        return start
+    return a, f, objective
 
 
 def _backtrack(

@@ -413,3 +413,65 @@ def test_a_fitted_posterior_keeps_the_factor_inverse_of_its_last_evaluation():
     np.testing.assert_allclose(post.f_hat, fresh.f_hat, atol=1e-8)
     assert post.log_marginal_likelihood == pytest.approx(fresh.log_marginal_likelihood, abs=1e-9)
     assert fresh.chol_inverse is None
+
+
+def test_a_grown_factor_is_the_factor_of_the_grown_b():
+    from palpate.explore.method import gp as gp_module
+
+    X, y = _data(seed=7, n=40)
+    gp = LaplaceGPC(THETA, optimize=False).fit(X[:36], y[:36])
+    solve = gp._solves[-1]
+    grown_gp = LaplaceGPC(THETA, optimize=False).fit(X, y)  # only for K on all 40 points
+    K = grown_gp._kernel_f(THETA)
+    pi = expit(K @ np.concatenate([solve.a, np.zeros(4)]))
+    grown = gp_module._grown(solve, K, pi)
+    s = np.concatenate([solve.sqrt_w, np.sqrt(pi[36:] * (1 - pi[36:]))])
+    B = np.eye(40) + s[:, None] * K * s[None, :]
+    np.testing.assert_allclose(grown.sqrt_w, s)
+    np.testing.assert_allclose(grown.chol, np.linalg.cholesky(B), rtol=1e-10, atol=1e-12)
+    assert np.array_equal(grown.chol[:36, :36], solve.chol)  # the old factor, untouched
+
+
+@pytest.mark.parametrize("optimize", [False, True])
+def test_chord_steps_find_the_mode_a_cold_newton_finds(optimize):
+    X, y = _data(seed=11, n=60)
+    warm = LaplaceGPC(THETA, optimize=optimize).fit(X[:40], y[:40])
+    for lo in range(40, 60, 4):
+        warm.add(X[lo : lo + 4], y[lo : lo + 4])
+    cold = LaplaceGPC(warm.theta, optimize=False, newton_tol=1e-12).fit(X, y).posterior
+    post = warm.posterior
+    np.testing.assert_allclose(post.f_hat, cold.f_hat, atol=1e-9)
+    # f_hat = K_f a still holds: the gradient and the next warm start read a.
+    np.testing.assert_allclose(warm._kernel_f(warm.theta) @ post.a, post.f_hat, atol=1e-9)
+    assert post.log_marginal_likelihood == pytest.approx(cold.log_marginal_likelihood, rel=1e-11)
+    assert post.converged
+
+
+def test_a_refit_factors_b_about_once_an_evaluation(monkeypatch):
+    """The chord steps' point: Newton at a theta near a kept solve meets its tolerance at once."""
+    from pathlib import Path
+
+    from palpate.explore.method import gp as gp_module
+
+    counts = {"factorizations": 0, "evaluations": 0}
+    factor, evaluate = gp_module._chol_b, LaplaceGPC._lml_and_gradient
+
+    def counted_factor(*args):
+        counts["factorizations"] += 1
+        return factor(*args)
+
+    def counted_evaluation(self, theta):
+        counts["evaluations"] += 1
+        return evaluate(self, theta)
+
+    data = np.load(Path(__file__).resolve().parents[2] / "data" / "gp-refits.npz")
+    for i in range(len(data["labels"])):
+        X, y, start = data[f"X_{i}"], data[f"y_{i}"], tuple(data[f"start_{i}"])
+        gp = LaplaceGPC(start).fit(X[:-1], y[:-1])
+        with monkeypatch.context() as patch:
+            patch.setattr(gp_module, "_chol_b", counted_factor)
+            patch.setattr(LaplaceGPC, "_lml_and_gradient", counted_evaluation)
+            gp.add(X[-1:], y[-1:])
+    # Measured: 101 factorizations in 58 evaluations (Newton from the previous mode alone: 300
+    # in 84); L-BFGS-B's first probe of a refit lands far from every kept solve and takes several.
+    assert counts["factorizations"] <= 2 * counts["evaluations"]
