@@ -1,6 +1,7 @@
 """The refit's guard: on training sets recorded from real episodes, the fitted theta is the one
-the previous gradient (R&W Algorithm 5.1 with R = W^1/2 B^-1 W^1/2 formed and the product K R)
-finds, to the optimizer's own tolerance, and its marginal likelihood no lower.
+the previous refit (Newton without chord steps; R&W Algorithm 5.1 with R = W^1/2 B^-1 W^1/2
+formed and the product K R) finds, to the optimizer's own tolerance, or nearer the optimum where
+the previous one stopped short of that tolerance, and its marginal likelihood no lower.
 
 The data are tests/data/gp-refits.npz (written by tests/data/gp_refits.py from the episodes of
 benchmarks/paper.py): each case is an episode's training set at one refit and the theta that
@@ -28,10 +29,12 @@ def _cases():
 
 
 def _previous_lml_and_gradient(gp, theta):
-    """The gradient as the previous code computed it: R and K R as matrices (R&W Alg. 5.1)."""
+    """The previous code's evaluation: Newton from the last mode's ``a`` without chord steps, and
+    R and K R as matrices (R&W Alg. 5.1)."""
     length, amplitude = theta
     K_rbf = amplitude**2 * np.exp(gp._sq * (-0.5 / length**2))
     K = K_rbf + gp.nu * np.eye(gp.n)
+    gp._solves = []  # the previous Newton: from the last mode's a alone, no chord steps
     post = gp._laplace(theta, K=K)
     L_inv = np.linalg.inv(post.chol)
     R = post.sqrt_w[:, None] * (L_inv.T @ L_inv) * post.sqrt_w[None, :]
@@ -73,6 +76,16 @@ def _lml(X, y, theta):
     return LaplaceGPC(theta, optimize=False).fit(X, y).log_marginal_likelihood()
 
 
+def _projected_gradient(X, y, theta):
+    """L-BFGS-B's stopping measure at ``theta``: max |projected gradient| in log theta."""
+    gp = LaplaceGPC(theta, optimize=False, newton_tol=1e-13).fit(X, y)
+    _, grad = gp.log_marginal_likelihood(theta, eval_gradient=True)
+    lo = np.log([b[0] for b in gp.bounds])
+    hi = np.log([b[1] for b in gp.bounds])
+    x = np.log(theta)
+    return float(np.max(np.abs(np.clip(x + grad, lo, hi) - x)))
+
+
 @pytest.mark.parametrize("X, y, start", _cases())
 def test_the_refit_finds_the_previous_optimum_on_recorded_episodes(X, y, start):
     fitted = LaplaceGPC(start).fit(X, y)
@@ -80,8 +93,15 @@ def test_the_refit_finds_the_previous_optimum_on_recorded_episodes(X, y, start):
     new_lml, previous_lml = _lml(X, y, fitted.theta), _lml(X, y, previous)
     assert new_lml >= previous_lml - 1e-9 * abs(previous_lml)
     # The optimizer stops once the projected gradient in log theta is below GTOL: a point that
-    # close to the previous one is the same optimum as far as L-BFGS-B can tell.
-    np.testing.assert_allclose(np.log(fitted.theta), np.log(previous), rtol=0, atol=GTOL)
+    # close to the previous one is the same optimum as far as L-BFGS-B can tell. Where the
+    # previous refit stopped short of GTOL (its line search lost in the previous Newton's 1e-10
+    # noise in the marginal likelihood: 3 of the 10 cases, projected gradient 5e-6 to 1e-4), the
+    # refit must land nearer the optimum instead: a higher marginal likelihood, a smaller gradient.
+    close = np.max(np.abs(np.log(fitted.theta) - np.log(previous))) <= GTOL
+    assert close or (
+        new_lml > previous_lml
+        and _projected_gradient(X, y, fitted.theta) < _projected_gradient(X, y, previous)
+    )
 
 
 @pytest.mark.parametrize("X, y, start", _cases())
