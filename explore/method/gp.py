@@ -23,6 +23,7 @@ __all__ = ["DEFAULT_THETA", "THETA_BOUNDS", "GPParams", "LaplaceGPC", "Posterior
 log = logging.getLogger(__name__)
 
 _DEFAULT_CHUNK_BYTES = 32 * 2**20
+_KERNEL_BLOCK = 128  # rows of the training kernel exponentiated at once (`_kernel_f`)
 # The kernel's (length_mm, amplitude) to start from, and the box its fit stays in (ARCHITECTURE.md,
 # GP classifier): every default of theta (GPParams, LaplaceGPC, the CLI's --theta) reads these.
 DEFAULT_THETA = (30.0, 15.0)
@@ -350,8 +351,22 @@ class LaplaceGPC:
     def _kernel_f(self, theta: tuple[float, float]) -> np.ndarray:
         """The training kernel K_f = K + nu I at ``theta``, built in one buffer."""
         length, amplitude = theta
-        K = np.multiply(self._sq, -0.5 / length**2)
-        np.exp(K, out=K)
+        scale = -0.5 / length**2
+        n = self._sq.shape[0]
+        if n < 2 * _KERNEL_BLOCK:
+            K = np.multiply(self._sq, scale)
+            np.exp(K, out=K)
+        else:
+            # The squared distances are symmetric to the bit, so the exponentials of one side
+            # (block rows from the diagonal on) and their mirror are the whole matrix: a quarter
+            # of the time less at n = 450, the same floats.
+            K = np.empty_like(self._sq)
+            for start in range(0, n, _KERNEL_BLOCK):
+                stop = min(n, start + _KERNEL_BLOCK)
+                rows = K[start:stop, start:]
+                np.multiply(self._sq[start:stop, start:], scale, out=rows)
+                np.exp(rows, out=rows)
+                K[stop:, start:stop] = K[start:stop, stop:].T
         K *= amplitude**2
         K.flat[:: K.shape[0] + 1] += self.nu
         return K

@@ -475,3 +475,12 @@ def test_a_refit_factors_b_about_once_an_evaluation(monkeypatch):
     # Measured: 101 factorizations in 58 evaluations (Newton from the previous mode alone: 300
     # in 84); L-BFGS-B's first probe of a refit lands far from every kept solve and takes several.
     assert counts["factorizations"] <= 2 * counts["evaluations"]
+
+
+def test_the_training_kernel_from_one_side_is_the_whole_kernel_bit_for_bit():
+    rng = np.random.default_rng(4)
+    X = rng.uniform(0, 300, (300, 2))  # above two blocks: the mirrored path
+    gp = LaplaceGPC(THETA, optimize=False).fit(X, rng.integers(0, 2, 300))
+    K = gp._kernel_f(THETA)
+    direct = THETA[1] ** 2 * np.exp(gp._sq * (-0.5 / THETA[0] ** 2)) + gp.nu * np.eye(300)
+    assert np.array_equal(K, direct)
