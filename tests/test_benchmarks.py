@@ -265,3 +265,30 @@ def test_groups_tuning_draws_tuning_plates_and_refuses_held_out_seeds(monkeypatc
     for seed in (14142, 61803):
         with pytest.raises(SystemExit, match="held-out"):
             tuning.plates(seed)
+
+
+def test_paper_versions_pairs_the_same_episodes_and_reads_direction(monkeypatch, tmp_path):
+    """Identical episodes tie (no p-value); a lower cross-entropy under the new version wins."""
+    from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
+
+    versions = _load("paper_versions", monkeypatch)
+
+    def summary(seed: int, ce: float, ap: float) -> EpisodeSummary:
+        series = {"ce_clusters": [0.7] * 8 + [ce], "ap_clusters": [0.2] * 8 + [ap]}
+        phases = ["prior"] + ["exploration"] * 8
+        return EpisodeSummary(
+            f"c01/proposed/s{seed}", "c01", "proposed", seed, phases, series, None, {}, 1.0
+        )
+
+    old = SweepResult(tmp_path, [summary(s, 0.5, 0.3) for s in range(6)])
+    new = SweepResult(tmp_path, [summary(s, 0.5 - 0.01 * (s + 1), 0.3) for s in range(6)])
+    rows = {(r.metric, r.mark): r for r in versions.rows(old, new)}
+    ce, ap = rows[("ce_clusters", 8)], rows[("ap_clusters", 8)]
+    assert (ce.pairs, ce.differing, ce.new_won) == (6, 6, 6)
+    assert ce.new_mean == pytest.approx(0.5 - 0.035) and ce.old_mean == pytest.approx(0.5)
+    assert ce.p_value == pytest.approx(0.03125)  # exact two-sided signed-rank, all 6 one way
+    assert (ap.differing, ap.new_won, np.isnan(ap.p_value)) == (0, 0, True)
+    assert rows[("ce_clusters", 0)].differing == 0
+    assert ("ce_clusters", 16) not in rows  # a mark past the series is not a row
+    assert rows[("ce_clusters", None)].new_mean == ce.new_mean
+    assert "| proposed | ce_clusters | +8 |" in versions.markdown(list(rows.values()))
