@@ -22,6 +22,7 @@ from palpate.explore.errors import DataError, StorageError, TruncatedRecordError
 
 __all__ = [
     "JsonLines",
+    "NpzArchive",
     "fsync_append",
     "fsync_write",
     "load_npz",
@@ -120,16 +121,39 @@ def npz_bytes(
     ``benchmarks/storage.py``). The arrays named in ``stored`` are written uncompressed: they
     are compressed already (a touch's depth planes, packed in parallel threads).
     """
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", compression=method, compresslevel=level) as archive:
-        for name, array in arrays.items():
-            member_name: str | zipfile.ZipInfo = f"{name}.npy"
-            if name in stored:
-                member_name = zipfile.ZipInfo(f"{name}.npy")  # 1980-01-01, as zipfile dates all
-                member_name.compress_type = zipfile.ZIP_STORED
-            with archive.open(member_name, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
-    return buffer.getvalue()
+    archive = NpzArchive(method, level)
+    for name, array in arrays.items():
+        archive.add(name, array, stored=name in stored)
+    return archive.close()
+
+
+class NpzArchive:
+    """An ``.npz`` archive built in memory one member at a time: `npz_bytes` in steps.
+
+    A touch write adds its first members while its depth planes compress in other threads.
+
+    Args:
+        method: The members' zip method (`npz_bytes`).
+        level: Its level (None: the method's default).
+    """
+
+    def __init__(self, method: int = zipfile.ZIP_DEFLATED, level: int | None = None) -> None:
+        self._buffer = io.BytesIO()
+        self._archive = zipfile.ZipFile(self._buffer, "w", compression=method, compresslevel=level)
+
+    def add(self, name: str, array: np.ndarray, stored: bool = False) -> None:
+        """Add ``array`` as member ``name.npy``, uncompressed if ``stored`` (compressed already)."""
+        member_name: str | zipfile.ZipInfo = f"{name}.npy"
+        if stored:
+            member_name = zipfile.ZipInfo(f"{name}.npy")  # 1980-01-01, as zipfile dates all
+            member_name.compress_type = zipfile.ZIP_STORED
+        with self._archive.open(member_name, "w", force_zip64=True) as member:
+            np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
+
+    def close(self) -> bytes:
+        """The archive's bytes (no member can be added after)."""
+        self._archive.close()
+        return self._buffer.getvalue()
 
 
 def load_npz(path: Path, skip: tuple[str, ...] = ()) -> dict[str, np.ndarray]:

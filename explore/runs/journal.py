@@ -32,6 +32,7 @@ from palpate.explore.rig import Grid, GroundTruth, Touch
 from palpate.explore.runs.compatibility import check_compatible, differences
 from palpate.explore.runs.files import (
     TMP,
+    NpzArchive,
     fsync_append,
     fsync_write,
     load_npz,
@@ -51,6 +52,7 @@ from palpate.explore.runs.touchcodec import (
     encode_arrays,
     encode_depth,
     encode_points,
+    start_encode_depth,
 )
 
 # check_compatible, differences, load_npz and to_json are re-exported for the modules and
@@ -255,28 +257,36 @@ class RunDirectory:
         """Record press ``index`` (synced to disk before returning)."""
         version = self.config.get("version", RUN_FORMAT_VERSION)
         compact, packed = version >= 2, version >= 3
-        arrays: dict[str, np.ndarray] = {
-            "position": np.array([touch.x, touch.y]),
-            "geometry": np.array([touch.mm_per_px, touch.rotation_deg, touch.press_depth_mm]),
-            "observations": perception.observations.rows(),
-            "meta": np.array(to_json(touch.meta)),
-        }
+        # Format 3's planes compress in other threads while this one writes the rest.
+        pending = (
+            start_encode_depth(touch.depth, touch.reference) if save_images and packed else None
+        )
+        archive = NpzArchive(*_touch_compression(compact, save_images))
+        archive.add("position", np.array([touch.x, touch.y]))
+        archive.add(
+            "geometry", np.array([touch.mm_per_px, touch.rotation_deg, touch.press_depth_mm])
+        )
+        archive.add("observations", perception.observations.rows())
+        archive.add("meta", np.array(to_json(touch.meta)))
         if compact:
-            arrays["cloud_code"] = encode_points(perception.cloud.reshape(-1, 3))
+            archive.add("cloud_code", encode_points(perception.cloud.reshape(-1, 3)))
         else:
-            arrays["cloud"] = perception.cloud
+            archive.add("cloud", perception.cloud)
         if save_images:
-            if compact:
-                arrays.update(encode_depth(touch.depth, touch.reference, packed=packed))
-            else:
-                arrays["depth"] = touch.depth
             reference, valid = self._run_images(touch)
+            if pending is not None:
+                for name, array in pending().items():
+                    archive.add(name, array, stored=name == PLANES_KEY)
+            elif compact:
+                for name, array in encode_depth(touch.depth, touch.reference).items():
+                    archive.add(name, array)
+            else:
+                archive.add("depth", touch.depth)
             if not np.array_equal(touch.reference, reference):
-                arrays["reference"] = touch.reference
+                archive.add("reference", touch.reference)
             if not np.array_equal(touch.valid, valid):
-                arrays["valid"] = touch.valid
-        stored = (PLANES_KEY,) if packed else ()
-        data = npz_bytes(arrays, *_touch_compression(compact, save_images), stored=stored)
+                archive.add("valid", touch.valid)
+        data = archive.close()
         fsync_write(self.touch_path(index), data)
         self._digests[index] = _digest(data)  # its step record carries it: no read back
 

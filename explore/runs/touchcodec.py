@@ -3,10 +3,11 @@
 The field is the depth in 0.01 mm steps (against the reference, or absolute) when that is exact,
 else the difference of the float32 bit patterns (always exact); its second differences along both
 axes are zigzagged into the fewest byte planes. A touch file packs each plane as its own bzip2
-stream, compressed in parallel threads (`PLANES_KEY`); files written before that hold the planes as
-one array that the ``.npz`` member's compression packs (`CODE_KEY`), and still read. Decoding is
-integer arithmetic, so every depth image comes back bit for bit (chosen by measurement:
-``benchmarks/storage.py``).
+stream (the low plane as two, concatenated), compressed in parallel threads while the caller writes
+the rest of the file (`PLANES_KEY`, `start_encode_depth`); files written before that hold the
+planes as one array that the ``.npz`` member's compression packs (`CODE_KEY`), and still read.
+Decoding is integer arithmetic, so every depth image comes back bit for bit (chosen by
+measurement: ``benchmarks/storage.py``).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ __all__ = [
     "exact_field",
     "exact_field32",
     "second_differences32",
+    "start_encode_depth",
 ]
 
 CODE_KEY = "depth_code"  # the byte planes as one array (the first packing: whole-member bzip2)
@@ -49,6 +51,9 @@ STEP_MM = np.float32(0.01)  # a sensor that reports depth in 0.01 mm is stored a
 # A plane with fewer nonzero bytes than 1 in _SPARSE (the top plane of a bits field, mostly) is
 # stored as its nonzero positions and values: bzip2 spends 2.5 ms on 400 kB of zeros.
 _SPARSE = 64
+# A dense plane past _SPLIT_BYTES is two bzip2 streams, the first _SPLIT of it (`_streams`).
+_SPLIT_BYTES = 1 << 16
+_SPLIT = 0.8
 _SAMPLE = 61  # a step field is first tried on every 61st pixel: most images are refused there
 _NEGATIVE_ZEROS = 64  # a packed step field may fix up to 1 pixel in 64 to -0.0
 
@@ -72,22 +77,54 @@ def encode_depth(
         planes, width = _pack(_second_differences(field))
         info = {"kind": kind, "shape": list(depth.shape), "bytes": width}
         return {CODE_KEY: planes, _INFO_KEY: np.array(json.dumps(info))}
-    kind, field32, zeros = _field32(depth, reference)
-    blobs = _map(_compress_plane, list(_planes32(second_differences32(field32))))
-    packed_info: dict[str, Any] = {
-        "kind": kind,
-        "shape": list(depth.shape),
-        "bytes": len(blobs),
-        "packing": PACKING,
-        "coders": [coder for coder, _ in blobs],
-        "sizes": [len(blob) for _, blob in blobs],
-    }
-    if zeros.size:
-        packed_info["negative_zeros"] = zeros.tolist()
-    return {
-        PLANES_KEY: np.frombuffer(b"".join(blob for _, blob in blobs), np.uint8),
-        _INFO_KEY: np.array(json.dumps(packed_info)),
-    }
+    return start_encode_depth(depth, reference)()
+
+
+def start_encode_depth(
+    depth: np.ndarray, reference: np.ndarray
+) -> Callable[[], dict[str, np.ndarray]]:
+    """Start ``encode_depth(depth, reference, packed=True)``; calling the result waits for it.
+
+    The planes compress on the thread pool meanwhile, so that a caller writes the rest of a
+    touch file while they do (with one CPU they compress when the result is called). The
+    arrays are those `encode_depth` gives, the same bytes either way.
+    """
+    depth = np.ascontiguousarray(depth, dtype=np.float32)
+    reference = np.ascontiguousarray(reference, dtype=np.float32)
+    kind, field, zeros = _field32(depth, reference)
+    columns = _zigzag_in_place(_second_differences_in_place(field, np.empty_like(field)))
+    top = int(columns.max()) if columns.size else 0
+    width = max(1, (top.bit_length() + 7) // 8)
+    coders: list[str] = []
+    streams: list[list[Callable[[], bytes]]] = []
+    # Plane by plane as each is cut out: the low plane, the costliest, starts first.
+    for index in range(width):
+        plane = np.ascontiguousarray(columns.view(np.uint8).reshape(-1, 4)[:, index])
+        coders.append(_coder(plane))
+        streams.append(
+            [_start(_compress_chunk, c) for c in _streams(coders[-1], plane, index == 0)]
+        )
+    shape = list(depth.shape)
+
+    def finish() -> dict[str, np.ndarray]:
+        blobs = [[stream() for stream in plane] for plane in streams]
+        info: dict[str, Any] = {
+            "kind": kind,
+            "shape": shape,
+            "bytes": width,
+            "packing": PACKING,
+            "coders": coders,
+            "sizes": [sum(len(blob) for blob in plane) for plane in blobs],
+        }
+        if zeros.size:
+            info["negative_zeros"] = zeros.tolist()
+        joined = b"".join(blob for plane in blobs for blob in plane)
+        return {
+            PLANES_KEY: np.frombuffer(joined, np.uint8),
+            _INFO_KEY: np.array(json.dumps(info)),
+        }
+
+    return finish
 
 
 def decode_depth(arrays: Mapping[str, np.ndarray], reference: np.ndarray) -> np.ndarray:
@@ -319,9 +356,42 @@ def _integrate(residual: np.ndarray) -> np.ndarray:
 
 
 def second_differences32(field: np.ndarray) -> np.ndarray:
-    """Second differences of an int32 (H, W) field along both axes, wrapping (mod 2**32)."""
-    rows = np.diff(field, n=2, axis=0, prepend=np.zeros((2, field.shape[1]), np.int32))
-    return np.diff(rows, n=2, axis=1, prepend=np.zeros((field.shape[0], 2), np.int32))
+    """Second differences of an int32 (H, W) field along both axes, wrapping (mod 2**32).
+
+    As ``np.diff(n=2)`` along rows then columns with two zeros before each.
+    """
+    field = np.array(field, dtype=np.int32)
+    return _second_differences_in_place(field, np.empty_like(field))
+
+
+def _second_differences_in_place(field: np.ndarray, scratch: np.ndarray) -> np.ndarray:
+    """`second_differences32` written over ``field`` (C-contiguous), ``scratch`` overwritten.
+
+    A touch write's fresh 1.6 MB arrays cost it as much in page faults as in arithmetic.
+    """
+    _second_difference(field, scratch, field.shape[1])
+    _second_difference(scratch, field, 1)
+    # In the flat array a row's first two pixels follow the row before: they see zeros instead.
+    field[:, :1] = scratch[:, :1]
+    if field.shape[1] >= 2:
+        np.subtract(scratch[:, 1], scratch[:, 0], out=field[:, 1])
+        np.subtract(field[:, 1], scratch[:, 0], out=field[:, 1])
+    return field
+
+
+def _second_difference(values: np.ndarray, out: np.ndarray, step: int) -> None:
+    """``out[k] = v[k] - 2 v[k - step] + v[k - 2 step]`` over the flat arrays, zeros before."""
+    v, o = values.reshape(-1), out.reshape(-1)
+    n, s = v.size, step
+    if n > 2 * s:
+        np.subtract(v[2 * s :], v[s:-s], out=o[2 * s :])
+        np.subtract(o[2 * s :], v[s:-s], out=o[2 * s :])
+        np.add(o[2 * s :], v[: -2 * s], out=o[2 * s :])
+    first, second = min(n, s), min(n, 2 * s)
+    o[:first] = v[:first]
+    if second > first:
+        np.subtract(v[first:second], v[: second - first], out=o[first:second])
+        np.subtract(o[first:second], v[: second - first], out=o[first:second])
 
 
 def _integrate32(residual: np.ndarray) -> np.ndarray:
@@ -350,26 +420,45 @@ def _unpack(planes: np.ndarray, width: int) -> np.ndarray:
     return ((zigzag >> np.uint64(1)).astype(np.int64)) ^ -((zigzag & np.uint64(1)).astype(np.int64))
 
 
-def _planes32(values: np.ndarray) -> np.ndarray:
-    """Zigzag int32 ``values`` into the fewest byte planes, ``(width, n)`` uint8, width <= 4."""
-    flat = values.ravel()
-    zigzag = ((flat << 1) ^ (flat >> 31)).view(np.uint32)
-    top = int(zigzag.max()) if zigzag.size else 0
-    width = max(1, (top.bit_length() + 7) // 8)
-    return np.ascontiguousarray(zigzag.view(np.uint8).reshape(-1, 4)[:, :width].T)
+def _zigzag_in_place(values: np.ndarray) -> np.ndarray:
+    """Int32 ``values`` zigzagged (small of either sign -> small), as uint32, over themselves."""
+    sign = np.right_shift(values, 31)
+    np.left_shift(values, 1, out=values)
+    np.bitwise_xor(values, sign, out=values)
+    return values.view(np.uint32)
 
 
-def _compress_plane(plane: np.ndarray) -> tuple[str, bytes]:
-    """One byte plane as a bzip2 stream: of its bytes, or of its nonzero positions and values."""
-    if np.count_nonzero(plane) * _SPARSE < plane.size:
+def _coder(plane: np.ndarray) -> str:
+    """A plane's coder: ``bzip2-sparse`` (its nonzero positions and values) when nearly empty."""
+    return "bzip2-sparse" if np.count_nonzero(plane) * _SPARSE < plane.size else "bzip2"
+
+
+def _streams(coder: str, plane: np.ndarray, low: bool) -> list[tuple[str, np.ndarray]]:
+    """What to compress for a plane: its bytes, or (sparse) its nonzero ones, in bzip2 streams.
+
+    The ``low`` plane, dense and past `_SPLIT_BYTES` (of a 640 x 640 image), is two streams,
+    `_SPLIT` of it first, so that two CPUs share it: alone it was the write's critical path
+    (30 of 50 ms CPU), the other planes all on the second CPU. ``bz2.decompress`` reads
+    concatenated streams as one, so the file is run format 3 as before, for 1 % more bytes.
+    """
+    cut = int(plane.size * _SPLIT)
+    if not low or coder == "bzip2-sparse" or plane.size <= _SPLIT_BYTES or cut >= plane.size:
+        return [(coder, plane)]
+    return [(coder, plane[:cut]), (coder, plane[cut:])]
+
+
+def _compress_chunk(chunk: tuple[str, np.ndarray]) -> bytes:
+    """One bzip2 stream: of a plane's bytes, or (sparse) of its nonzero positions and values."""
+    coder, plane = chunk
+    if coder == "bzip2-sparse":
         where = np.flatnonzero(plane)
         gaps = np.diff(where, prepend=-1).astype("<u4")
-        return "bzip2-sparse", bz2.compress(gaps.tobytes() + plane[where].tobytes(), 9)
-    return "bzip2", bz2.compress(plane.data, 9)
+        return bz2.compress(gaps.tobytes() + plane[where].tobytes(), 9)
+    return bz2.compress(plane.data, 9)
 
 
 def _unpack_planes(blob: np.ndarray, info: Mapping[str, Any], pixels: int) -> np.ndarray:
-    """The int32 residual that `_planes32` and `_compress_plane` packed into ``blob``."""
+    """The int32 residual that `start_encode_depth` packed into ``blob``."""
     coders, sizes = list(info["coders"]), [int(n) for n in info["sizes"]]
     data = np.asarray(blob, dtype=np.uint8).tobytes()
     if len(coders) != len(sizes) or not 1 <= len(sizes) <= 4 or sum(sizes) != len(data):
@@ -405,7 +494,7 @@ def _decompress_plane(chunk: tuple[str, bytes, int]) -> np.ndarray:
 
 _T = TypeVar("_T")
 _R = TypeVar("_R")
-_MAX_THREADS = 4  # a depth image has at most four planes
+_MAX_THREADS = 4  # a depth image has at most five streams, the last a small one
 _POOLS: dict[int, ThreadPoolExecutor] = {}  # by process id: a forked child starts its own
 
 
@@ -415,14 +504,33 @@ def _workers() -> int:
     return len(sched(0)) if sched is not None else os.cpu_count() or 1
 
 
-def _map(function: Callable[[_T], _R], items: Sequence[_T]) -> list[_R]:
-    """``[function(item) for item in items]``, on a thread pool when more than one CPU is free."""
+def _pool() -> ThreadPoolExecutor | None:
+    """The process's thread pool; None when only one CPU is free (threads would only queue)."""
     workers = min(_MAX_THREADS, _workers())
-    if workers <= 1 or len(items) <= 1:
-        return [function(item) for item in items]
+    if workers <= 1:
+        return None
     pid = os.getpid()
     pool = _POOLS.get(pid)
     if pool is None:
         _POOLS.clear()  # a parent's pool has no threads in this process
         pool = _POOLS[pid] = ThreadPoolExecutor(workers, thread_name_prefix="touchcodec")
+    return pool
+
+
+def _map(function: Callable[[_T], _R], items: Sequence[_T]) -> list[_R]:
+    """``[function(item) for item in items]``, on a thread pool when more than one CPU is free."""
+    pool = _pool()
+    if pool is None or len(items) <= 1:
+        return [function(item) for item in items]
     return list(pool.map(function, items))
+
+
+def _start(function: Callable[[_T], _R], item: _T) -> Callable[[], _R]:
+    """Start ``function(item)`` on the pool; calling the result waits for its value.
+
+    With one CPU free nothing starts: calling the result computes it, in the caller.
+    """
+    pool = _pool()
+    if pool is None:
+        return lambda: function(item)
+    return pool.submit(function, item).result

@@ -20,7 +20,7 @@ from tests.hardware.helpers import connect
 # tqdm keeps one monitor thread for the whole process once a progress bar has existed.
 _PROCESS_WIDE_THREADS = frozenset({"tqdm_monitor"})
 # The touch codec keeps one pool of (at most four) threads a process once a depth image of run
-# format 3 was packed or unpacked with more than one CPU free (`touchcodec._map`).
+# format 3 was packed or unpacked with more than one CPU free (`touchcodec._pool`).
 _PROCESS_WIDE_PREFIXES = ("touchcodec_",)
 
 

@@ -1,9 +1,14 @@
-"""One reader for the JSON Lines files palpate appends to (runs.files.read_jsonl) and its policy."""
+"""One reader for the JSON Lines files palpate appends to (runs.files.read_jsonl) and its policy;
+the ``.npz`` archives built at once or member by member."""
 
+import io
+import zipfile
+
+import numpy as np
 import pytest
 
 from palpate.explore import DataError
-from palpate.explore.runs.files import fsync_append, read_jsonl
+from palpate.explore.runs.files import NpzArchive, fsync_append, npz_bytes, read_jsonl
 
 
 def _write(path, data: bytes):
@@ -67,3 +72,17 @@ def test_the_run_directory_logs_keep_what_precedes_the_first_damage(tmp_path, na
         assert log.records == [{"index": 0}] and log.damaged_line == 2
     else:
         assert run.read_decisions() == [{"index": 0}]
+
+
+def test_an_archive_built_member_by_member_is_npz_bytes_and_numpy_reads_it():
+    arrays = {"a": np.arange(12.0).reshape(3, 4), "b": np.frombuffer(b"packed", np.uint8)}
+    archive = NpzArchive(zipfile.ZIP_BZIP2)
+    archive.add("a", arrays["a"])
+    archive.add("b", arrays["b"], stored=True)
+    data = archive.close()
+    assert data == npz_bytes(arrays, zipfile.ZIP_BZIP2, stored=("b",))
+    with zipfile.ZipFile(io.BytesIO(data)) as opened:
+        assert opened.getinfo("a.npy").compress_type == zipfile.ZIP_BZIP2
+        assert opened.getinfo("b.npy").compress_type == zipfile.ZIP_STORED
+    loaded = np.load(io.BytesIO(data))
+    assert all(np.array_equal(loaded[name], array) for name, array in arrays.items())

@@ -121,7 +121,9 @@ def test_each_plane_is_its_own_stream_and_a_nearly_empty_one_is_stored_sparse():
     assert _same_bits(decode_depth(encode_depth(flat, flat, packed=True), flat), flat)
 
 
-def test_the_bytes_do_not_depend_on_the_threads(monkeypatch):
+@pytest.mark.parametrize("split_bytes", [1 << 16, 1000])  # 6,400 bytes a plane: one stream, two
+def test_the_bytes_do_not_depend_on_the_threads(monkeypatch, split_bytes):
+    monkeypatch.setattr(touchcodec, "_SPLIT_BYTES", split_bytes)
     rng = np.random.default_rng(3)
     reference = (10 + rng.random((80, 80))).astype(np.float32)
     depth = reference + rng.normal(0, 0.3, reference.shape).astype(np.float32)
@@ -131,6 +133,87 @@ def test_the_bytes_do_not_depend_on_the_threads(monkeypatch):
     assert np.array_equal(threaded["depth_planes"], alone["depth_planes"])
     assert str(threaded["depth_codec"]) == str(alone["depth_codec"])
     assert _same_bits(decode_depth(threaded, reference), depth)
+
+
+def _zigzag_planes(depth, reference):
+    """The byte planes a packed touch holds, from numpy's diff in int64 (an independent path)."""
+    field = depth.view(np.uint32).astype(np.int64) - reference.view(np.uint32).astype(np.int64)
+    rows = np.diff(field, n=2, axis=0, prepend=np.zeros((2, field.shape[1]), np.int64))
+    residual = np.diff(rows, n=2, axis=1, prepend=np.zeros((field.shape[0], 2), np.int64))
+    wrapped = residual.astype(np.int32).astype(np.int64).ravel()  # modulo 2**32, as stored
+    zigzag = ((wrapped << 1) ^ (wrapped >> 63)).astype(np.uint32)
+    return [((zigzag >> (8 * k)) & 0xFF).astype(np.uint8) for k in range(4)]
+
+
+@pytest.mark.parametrize("split_bytes", [None, 1000])  # the default (a 640 x 640 image), and small
+def test_the_low_plane_is_two_bzip2_streams_that_a_format_3_reader_reads_as_one(
+    monkeypatch, split_bytes
+):
+    rng = np.random.default_rng(6)
+    side = 640 if split_bytes is None else 48
+    if split_bytes is not None:
+        monkeypatch.setattr(touchcodec, "_SPLIT_BYTES", split_bytes)
+    reference = (20 + rng.random((side, side))).astype(np.float32)
+    depth = reference + rng.normal(0, 0.05, reference.shape).astype(np.float32)
+    encoded = encode_depth(depth, reference, packed=True)
+    info = _info(encoded)
+    assert info["kind"] == "bits" and info["coders"][0] == "bzip2"
+    blob = encoded["depth_planes"].tobytes()
+    ends = np.cumsum(info["sizes"]).tolist()
+    first = bz2.BZ2Decompressor()
+    head = first.decompress(blob[: ends[0]])
+    assert first.eof and first.unused_data.startswith(b"BZh9")  # a second stream follows
+    assert 0 < len(head) < side * side
+    expected = _zigzag_planes(depth, reference)
+    for index, (start, end) in enumerate(zip([0, *ends[:-1]], ends, strict=True)):
+        if info["coders"][index] == "bzip2":
+            # What the format 3 reader of before does: one bz2.decompress a plane.
+            assert bz2.decompress(blob[start:end]) == expected[index].tobytes()
+    assert _same_bits(decode_depth(encoded, reference), depth)
+    again = encode_depth(depth, reference, packed=True)
+    assert np.array_equal(again["depth_planes"], encoded["depth_planes"])  # deterministic
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    hnp.arrays(
+        np.int32,
+        hnp.array_shapes(min_dims=2, max_dims=2, min_side=0, max_side=12),
+        elements=st.integers(-(2**31), 2**31 - 1),
+    )
+)
+def test_second_differences_wrap_as_numpy_diff_in_int64_does_modulo_2_32(field):
+    wide = field.astype(np.int64)
+    rows = np.diff(wide, n=2, axis=0, prepend=np.zeros((2, wide.shape[1]), np.int64))
+    both = np.diff(rows, n=2, axis=1, prepend=np.zeros((wide.shape[0], 2), np.int64))
+    got = touchcodec.second_differences32(field)
+    assert got.dtype == np.int32 and np.array_equal(got, both.astype(np.int32))
+    assert np.array_equal(field, field.copy())  # the input is left as it was
+
+
+def test_a_touch_file_written_while_its_planes_compress_is_the_archive_of_its_arrays(
+    tmp_path, monkeypatch
+):
+    from palpate.explore.runs.files import npz_bytes
+    from palpate.explore.runs.journal import to_json
+
+    rig = DiscRig(cluster_centres(), noise_mm=0.2)
+    touch = rig.press(150.0, 45.0)
+    perception = perceive(touch)
+    arrays = {
+        "position": np.array([touch.x, touch.y]),
+        "geometry": np.array([touch.mm_per_px, touch.rotation_deg, touch.press_depth_mm]),
+        "observations": perception.observations.rows(),
+        "meta": np.array(to_json(touch.meta)),
+        "cloud_code": encode_points(perception.cloud.reshape(-1, 3)),
+        **encode_depth(touch.depth, touch.reference, packed=True),
+    }
+    expected = npz_bytes(arrays, zipfile.ZIP_BZIP2, stored=("depth_planes",))
+    for workers in (2, 1):
+        monkeypatch.setattr(touchcodec, "_workers", lambda n=workers: n)
+        run = RunDirectory.create(tmp_path / f"run{workers}", {"seed": 0})
+        run.write_touch(0, touch, perception, save_images=True)
+        assert run.touch_path(0).read_bytes() == expected
 
 
 def test_files_of_the_first_packing_still_read_bit_for_bit():
