@@ -53,7 +53,7 @@ STEP_MM = np.float32(0.01)  # a sensor that reports depth in 0.01 mm is stored a
 _SPARSE = 64
 # A dense plane past _SPLIT_BYTES is two bzip2 streams, the first _SPLIT of it (`_streams`).
 _SPLIT_BYTES = 1 << 16
-_SPLIT = 0.8
+_SPLIT = 0.75
 _SAMPLE = 61  # a step field is first tried on every 61st pixel: most images are refused there
 _NEGATIVE_ZEROS = 64  # a packed step field may fix up to 1 pixel in 64 to -0.0
 
