@@ -104,9 +104,12 @@ def _rewrite_first_format(new: Path, old: Path) -> None:
         target.write_arrays(name, source.read_arrays(name))
 
 
-def _rewrite_touches(new: Path, copy: Path) -> None:
-    """Copy a run directory, its touches written again (by whatever packing is in force)."""
+def _rewrite_touches(new: Path, copy: Path, version: int) -> None:
+    """Copy a run directory as format ``version``, its touches written again in that format."""
     shutil.copytree(new, copy)
+    config = json.loads((copy / "run.json").read_text())
+    config["version"] = version  # the format a writer keeps to, as a resumed run does
+    (copy / "run.json").write_text(json.dumps(config, indent=2) + "\n")
     source, target = RunDirectory.open(new), RunDirectory.open(copy)
     for index in range(source.touch_count()):
         touch = source.read_touch(index).to_touch()
@@ -121,7 +124,7 @@ def runs(budget: Budget, scratch: Path) -> dict[str, dict[str, float]]:
     rig.close()
     _rewrite_first_format(scratch / "current", scratch / "format-1")
     with _first_packing():
-        _rewrite_touches(scratch / "current", scratch / "first-packing")
+        _rewrite_touches(scratch / "current", scratch / "first-packing", version=2)
     out = {}
     for name in ("format-1", "first-packing", "current"):
         path = scratch / name
