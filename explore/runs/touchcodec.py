@@ -17,7 +17,7 @@ import json
 import os
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
@@ -91,15 +91,17 @@ def start_encode_depth(
     """
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     reference = np.ascontiguousarray(reference, dtype=np.float32)
-    kind, field, zeros = _field32(depth, reference)
-    columns = _zigzag_in_place(_second_differences_in_place(field, np.empty_like(field)))
+    work = _Workspace.take(depth.shape)
+    kind, field, zeros = _field32(depth, reference, out=work.field)
+    columns = _zigzag_in_place(_second_differences_in_place(field, work.scratch), work.scratch)
     top = int(columns.max()) if columns.size else 0
     width = max(1, (top.bit_length() + 7) // 8)
     coders: list[str] = []
     streams: list[list[Callable[[], bytes]]] = []
     # Plane by plane as each is cut out: the low plane, the costliest, starts first.
     for index in range(width):
-        plane = np.ascontiguousarray(columns.view(np.uint8).reshape(-1, 4)[:, index])
+        plane = work.planes[index]
+        np.copyto(plane, columns.view(np.uint8).reshape(-1, 4)[:, index])
         coders.append(_coder(plane))
         streams.append(
             [_start(_compress_chunk, c) for c in _streams(coders[-1], plane, index == 0)]
@@ -108,6 +110,7 @@ def start_encode_depth(
 
     def finish() -> dict[str, np.ndarray]:
         blobs = [[stream() for stream in plane] for plane in streams]
+        work.give_back()  # every stream is done with the planes
         info: dict[str, Any] = {
             "kind": kind,
             "shape": shape,
@@ -251,17 +254,22 @@ def exact_field32(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.nda
     )
 
 
-def _field32(depth: np.ndarray, reference: np.ndarray) -> tuple[str, np.ndarray, np.ndarray]:
+def _field32(
+    depth: np.ndarray, reference: np.ndarray, out: np.ndarray | None = None
+) -> tuple[str, np.ndarray, np.ndarray]:
     """`exact_field` as int32 in wrapping arithmetic (a bits field is exact modulo 2**32).
 
     A step field may leave a few pixels +0.0 where the depth is -0.0 (a quantizing sensor
     rounds a small negative depth to -0.0): their flat indices come third, to be set after
-    decoding, rather than losing the step field to the bits (five times larger there).
+    decoding, rather than losing the step field to the bits (five times larger there). The
+    field is written into ``out`` (int32, the depth's shape) when given, else a new array.
     """
+    field = np.empty(depth.shape, np.int32) if out is None else out
     kind, steps, zeros = _step_field(depth, reference, _NEGATIVE_ZEROS)
     if steps is not None:
-        return kind, steps.astype(np.int32), zeros
-    field = (depth.view(np.uint32) - reference.view(np.uint32)).view(np.int32)
+        np.copyto(field, steps, casting="unsafe")  # whole numbers below 2**31: exact
+        return kind, field, zeros
+    np.subtract(depth.view(np.uint32), reference.view(np.uint32), out=field.view(np.uint32))
     return "bits", field, zeros
 
 
@@ -420,12 +428,42 @@ def _unpack(planes: np.ndarray, width: int) -> np.ndarray:
     return ((zigzag >> np.uint64(1)).astype(np.int64)) ^ -((zigzag & np.uint64(1)).astype(np.int64))
 
 
-def _zigzag_in_place(values: np.ndarray) -> np.ndarray:
+def _zigzag_in_place(values: np.ndarray, scratch: np.ndarray) -> np.ndarray:
     """Int32 ``values`` zigzagged (small of either sign -> small), as uint32, over themselves."""
-    sign = np.right_shift(values, 31)
+    sign = np.right_shift(values, 31, out=scratch)
     np.left_shift(values, 1, out=values)
     np.bitwise_xor(values, sign, out=values)
     return values.view(np.uint32)
+
+
+class _Workspace:
+    """The arrays one packing works in, kept for the next image of the same shape.
+
+    A touch write's fresh 1.6 MB arrays cost it as much in page faults as in arithmetic (770
+    a press); one packed image at a time takes the spare (`take`) and puts it back when its
+    streams are done (`give_back`), so two at once never share one.
+    """
+
+    _spare: ClassVar[list[_Workspace]] = []  # at most one; list.pop and append are atomic
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.field = np.empty(shape, np.int32)
+        self.scratch = np.empty(shape, np.int32)
+        self.planes = np.empty((4, self.field.size), np.uint8)
+
+    @classmethod
+    def take(cls, shape: tuple[int, ...]) -> _Workspace:
+        """The spare workspace if it has this shape, else a new one."""
+        try:
+            work = cls._spare.pop()
+        except IndexError:
+            return cls(shape)
+        return work if work.field.shape == shape else cls(shape)
+
+    def give_back(self) -> None:
+        """Keep this workspace for the next image (its arrays are no one's now)."""
+        if not self._spare:
+            self._spare.append(self)
 
 
 def _coder(plane: np.ndarray) -> str:
@@ -453,8 +491,20 @@ def _compress_chunk(chunk: tuple[str, np.ndarray]) -> bytes:
     if coder == "bzip2-sparse":
         where = np.flatnonzero(plane)
         gaps = np.diff(where, prepend=-1).astype("<u4")
-        return bz2.compress(gaps.tobytes() + plane[where].tobytes(), 9)
-    return bz2.compress(plane.data, 9)
+        data = gaps.tobytes() + plane[where].tobytes()
+        return bz2.compress(data, _block_level(len(data)))
+    return bz2.compress(plane.data, _block_level(plane.size))
+
+
+def _block_level(size: int) -> int:
+    """The smallest bzip2 level (100 kB blocks) whose one block holds ``size`` bytes, at most 9.
+
+    The stream is level 9's but for the level digit in its header, when one block holds it
+    (bzip2's first run-length step may grow the data by a quarter, hence the margin); the
+    smaller block's work arrays are allocated and freed in place where level 9's 7.6 MB went back
+    to the system after each stream: 900 page faults less a press, 3 ms CPU.
+    """
+    return min(9, max(1, -(-(size + size // 4 + 19) // 100_000)))
 
 
 def _unpack_planes(blob: np.ndarray, info: Mapping[str, Any], pixels: int) -> np.ndarray:

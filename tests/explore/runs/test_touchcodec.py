@@ -162,7 +162,7 @@ def test_the_low_plane_is_two_bzip2_streams_that_a_format_3_reader_reads_as_one(
     ends = np.cumsum(info["sizes"]).tolist()
     first = bz2.BZ2Decompressor()
     head = first.decompress(blob[: ends[0]])
-    assert first.eof and first.unused_data.startswith(b"BZh9")  # a second stream follows
+    assert first.eof and first.unused_data.startswith(b"BZh")  # a second stream follows
     assert 0 < len(head) < side * side
     expected = _zigzag_planes(depth, reference)
     for index, (start, end) in enumerate(zip([0, *ends[:-1]], ends, strict=True)):
@@ -214,6 +214,30 @@ def test_a_touch_file_written_while_its_planes_compress_is_the_archive_of_its_ar
         run = RunDirectory.create(tmp_path / f"run{workers}", {"seed": 0})
         run.write_touch(0, touch, perception, save_images=True)
         assert run.touch_path(0).read_bytes() == expected
+
+
+@pytest.mark.parametrize("workers", [2, 1])
+def test_images_packed_at_once_or_one_after_another_each_get_their_own_bytes(monkeypatch, workers):
+    # The packing's work arrays are kept for the next image: two started at once must not
+    # share them, and an image of another shape must not get the last one's.
+    monkeypatch.setattr(touchcodec, "_workers", lambda: workers)
+    rng = np.random.default_rng(7)
+    shapes = [(40, 40), (40, 40), (30, 50), (40, 40)]
+    pairs = []
+    for shape in shapes:
+        reference = (10 + rng.random(shape)).astype(np.float32)
+        pairs.append((reference + rng.normal(0, 0.2, shape).astype(np.float32), reference))
+    alone = [encode_depth(depth, reference, packed=True) for depth, reference in pairs]
+    started = [touchcodec.start_encode_depth(depth, reference) for depth, reference in pairs]
+    for (depth, reference), finish, expected in reversed(
+        list(zip(pairs, started, alone, strict=True))
+    ):
+        got = finish()
+        assert np.array_equal(got["depth_planes"], expected["depth_planes"])
+        assert _same_bits(decode_depth(got, reference), depth)
+    depth, reference = pairs[0]
+    again = encode_depth(depth, reference, packed=True)  # after the spare was given back
+    assert np.array_equal(again["depth_planes"], alone[0]["depth_planes"])
 
 
 def test_files_of_the_first_packing_still_read_bit_for_bit():
