@@ -441,8 +441,8 @@ class _Workspace:
 
     A touch write's fresh 1.6 MB arrays cost it as much in page faults as in arithmetic (770
     a press); one packed image at a time takes the spare (`take`) and puts it back when its
-    streams are done (`give_back`), so two at once never share one. The spare holds 9 bytes a
-    pixel (3.7 MB for a 640 x 640 image) for the life of the process.
+    streams are done (`give_back`), so two at once never share one. The spare holds 12 bytes a
+    pixel (4.9 MB for a 640 x 640 image) for the life of the process.
     """
 
     _spare: ClassVar[list[_Workspace]] = []  # at most one; list.pop and append are atomic
