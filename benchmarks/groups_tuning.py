@@ -7,9 +7,11 @@ with Wilcoxon p against the raster and `search-footprint`, and the lone-bead pla
     python benchmarks/groups_tuning.py --policies raster,search-footprint [--plate-seeds 7,1729]
     python benchmarks/groups_tuning.py --report --policies raster,search-footprint,NAME
 
-``--empty-seeds N`` also runs the empty plate over N seeds (false groups). Held-out seeds are
-refused. `TUNING_SEEDS` lists the plate seeds drawn for this (1729 was new: no plate of it had
-been drawn before).
+``--empty-seeds N`` also runs the empty plate over N seeds (false groups). ``--foam reference``
+runs (and reports) the same under the `reference` foam calibration, into ``tSEED-reference``
+and ``empty-reference``, with its own results file and section of BENCHMARKS.md; the `paper`
+calibration's (the default) stay as they are. Held-out seeds are refused. `TUNING_SEEDS` lists
+the plate seeds drawn for this (1729 was new: no plate of it had been drawn before).
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ from palpate.explore.sweeps.compare import at_mark, compare
 from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
 from palpate.explore.sweeps.reading import load_sweep
 from palpate.explore.sweeps.summaries import EpisodeSpec, EpisodeSummary, SweepResult
-from palpate.sim import SimRig, sim_rig
+from palpate.sim import SimRig
+from palpate.sim.calibration import CALIBRATIONS, DEFAULT_CALIBRATION
 from palpate.sim.families import (
     NEW_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
@@ -38,6 +41,7 @@ from palpate.sim.families import (
     lone_heavy_set,
 )
 from palpate.sim.plate import BeadConfiguration, PlateGeometry
+from palpate.sim.rig import calibrated_rig
 
 # Plate seeds of this tuning: 7 (a tuning seed since round 3) and 1729 (drawn for it).
 TUNING_SEEDS = (7, 1729)
@@ -46,12 +50,28 @@ MARKS = (8, 16, 32, 64)
 BUDGET = Budget(8, 16, 80)  # the third held-out set's
 OUT = ROOT / "runs" / "groups-tuning"
 RESULTS = ROOT / "benchmarks" / "results" / "groups-tuning.json"
+SCRIPT = "benchmarks/groups_tuning.py"
 HOLES = np.asarray(PlateGeometry().object_region().sites)
 # A press this close to a hole feels a bead there 78 % of the time or more (the squares' centres
 # are 6.01 mm from their holes; the raster's rows sit 0.2 mm off them).
 REACHED_MM = 6.25
 # The deeper press of ``--deep``: its footprint feels a bead 6 mm off 95 times in 96 (12 mm: 75).
 DEEP_MM = 12.5
+
+
+def foam_suffix(foam: str) -> str:
+    """``-NAME`` for a calibration other than the default (whose directories carry none)."""
+    return "" if foam == DEFAULT_CALIBRATION else f"-{foam}"
+
+
+def results_path(foam: str) -> Path:
+    """The results JSON of a calibration's run."""
+    return RESULTS.with_name(f"{RESULTS.stem}{foam_suffix(foam)}{RESULTS.suffix}")
+
+
+def section(foam: str) -> str:
+    """The name of a calibration's generated section of BENCHMARKS.md."""
+    return SCRIPT if foam == DEFAULT_CALIBRATION else f"{SCRIPT} --foam {foam}"
 
 
 def plates(seed: int) -> dict[str, str]:
@@ -74,27 +94,34 @@ def deep_rig(spec: EpisodeSpec) -> SimRig:
 
 
 def run(
-    policies: Sequence[str], seeds: Sequence[int], rig_seeds: int, empty: int, deep: bool = False
+    policies: Sequence[str],
+    seeds: Sequence[int],
+    rig_seeds: int,
+    empty: int,
+    deep: bool = False,
+    foam: str = DEFAULT_CALIBRATION,
 ) -> None:
     """Every policy on every plate seed's plates (one sweep per policy and seed), then empty.
 
-    ``deep``: the lone-bead plates only, pressed `DEEP_MM` deep, into ``tSEED-deep``.
+    Policies are the outer loop, so a run cut short has the first ones on every plate seed.
+    ``deep``: the lone-bead plates only, pressed `DEEP_MM` deep, into ``tSEED-deep``. ``foam``:
+    the simulated sensor's calibration, into ``tSEED-FOAM`` unless it is the default.
     """
     settings = EpisodeSettings(save_images=False)
-    for seed in seeds:
-        texts = plates(seed)
-        if deep:
-            texts = {n: t for n, t in texts.items() if family(n) in ("single", "sparse")}
-        for policy in policies:
+    suffix = "-deep" if deep else foam_suffix(foam)
+    rig = deep_rig if deep else calibrated_rig(foam)
+    for policy in policies:
+        for seed in seeds:
+            texts = plates(seed)
+            if deep:
+                texts = {n: t for n, t in texts.items() if family(n) in ("single", "sparse")}
             plan = SweepPlan(texts, [PolicySpec(policy)], range(rig_seeds), BUDGET, settings)
-            where = OUT / f"t{seed}{'-deep' if deep else ''}" / policy
-            run_sweep(plan, where, deep_rig if deep else sim_rig, engine="inline")
+            run_sweep(plan, OUT / f"t{seed}{suffix}" / policy, rig, engine="inline")
     if empty:
         blank = {"empty": family_set(1, 1, ("empty",))["empty-0"].to_text()}
         for policy in policies:
             plan = SweepPlan(blank, [PolicySpec(policy)], range(empty), BUDGET, settings)
-            where = OUT / f"empty{'-deep' if deep else ''}" / policy
-            run_sweep(plan, where, deep_rig if deep else sim_rig, engine="inline")
+            run_sweep(plan, OUT / f"empty{suffix}" / policy, rig, engine="inline")
 
 
 def gathered(
@@ -164,16 +191,22 @@ def means(result: SweepResult, policies: Sequence[str]) -> list[str]:
     return lines
 
 
-def report(policies: Sequence[str], seeds: Sequence[int]) -> list[str]:
-    """The tables, as Markdown lines."""
-    result = gathered(policies, seeds)
+def report(
+    policies: Sequence[str], seeds: Sequence[int], foam: str = DEFAULT_CALIBRATION
+) -> list[str]:
+    """The tables, as Markdown lines (``foam``: of that calibration's episodes)."""
+    suffix = foam_suffix(foam)
+    result = gathered(policies, seeds, suffix=suffix)
     marks = " | ".join(f"+{k}" for k in MARKS)
+    wall = [s.wall_s for s in result.summaries]
+    under = "" if foam == DEFAULT_CALIBRATION else f" under `--foam {foam}` at the 12 mm press"
     lines = [
-        f"Written by `benchmarks/groups_tuning.py` at commit `{commit()}`: plate seeds "
+        f"Written by `benchmarks/groups_tuning.py` at commit `{commit()}`{under}: plate seeds "
         f"{', '.join(map(str, seeds))} (`lone_heavy_set(seed, 1, 4)`: one plate of each family, "
         f"four single and four sparse; no empty plate) x rig seeds 0-2, budget {BUDGET.prior} + "
         f"{BUDGET.exploration} + {BUDGET.mapping} (the third held-out set's); "
-        f"{sum(s.wall_s for s in result.summaries) / 60:.0f} min of episode time, one process.",
+        f"{sum(wall) / 60:.0f} min of episode time, one process"
+        + (f" ({np.mean(wall):.1f} s an episode)." if wall else "."),
         "",
         f"| policy | episodes | AP {marks} | groups {marks} |",
         "|---|---|" + "---|" * 2 * len(MARKS),
@@ -192,10 +225,10 @@ def report(policies: Sequence[str], seeds: Sequence[int]) -> list[str]:
         f"(never: inf) | holes no press came within {REACHED_MM:g} mm of at the end, median "
         "(most) |",
         "|---|---|---|---|---|",
-        *lone_lines(result, policies),
+        *lone_lines(result, policies, suffix),
     ]
     deep = gathered(policies, seeds, suffix="-deep")
-    if deep.summaries:
+    if deep.summaries and foam == DEFAULT_CALIBRATION:
         lines += [
             "",
             f"The same single and sparse plates pressed {DEEP_MM:g} mm deep (`--deep`):",
@@ -205,7 +238,10 @@ def report(policies: Sequence[str], seeds: Sequence[int]) -> list[str]:
             "|---|---|---|---|---|",
             *lone_lines(deep, policies, "-deep"),
         ]
-    for where, label in (("empty", "12 mm"), ("empty-deep", f"{DEEP_MM:g} mm deep")):
+    empties = [("empty", "12 mm"), ("empty-deep", f"{DEEP_MM:g} mm deep")]
+    if foam != DEFAULT_CALIBRATION:
+        empties = [(f"empty{suffix}", f"12 mm, `{foam}` calibration")]
+    for where, label in empties:
         empty = gathered(policies, seeds, where)
         if not empty.summaries:
             continue
@@ -224,22 +260,32 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3, help="rig noise seeds per plate")
     parser.add_argument("--empty-seeds", type=int, default=0)
     parser.add_argument("--deep", action="store_true", help=f"lone plates, {DEEP_MM:g} mm deep")
+    parser.add_argument(
+        "--foam",
+        choices=sorted(CALIBRATIONS),
+        default=DEFAULT_CALIBRATION,
+        help="the simulated sensor's contact calibration (palpate.sim.calibration)",
+    )
     parser.add_argument("--report", action="store_true", help="tables of finished episodes only")
     parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
     args = parser.parse_args()
     policies = args.policies.split(",")
     seeds = [int(s) for s in args.plate_seeds.split(",")]
+    if args.deep and args.foam != DEFAULT_CALIBRATION:
+        # Only the default calibration's footprint was measured at the deeper press.
+        raise SystemExit(f"--deep runs the {DEFAULT_CALIBRATION} calibration only")
     for seed in seeds:
         plates(seed)  # refuses a held-out seed before anything runs
     if not args.report:
-        run(policies, seeds, args.seeds, args.empty_seeds, args.deep)
-    lines = report(policies, seeds)
+        run(policies, seeds, args.seeds, args.empty_seeds, args.deep, args.foam)
+    lines = report(policies, seeds, args.foam)
+    report_ = {"commit": commit(), "plate_seeds": seeds, "policies": policies, "markdown": lines}
     publish(
-        RESULTS,
-        {"commit": commit(), "plate_seeds": seeds, "policies": policies, "markdown": lines},
+        results_path(args.foam),
+        {**report_, "foam": args.foam},
         args.markdown,
         lines,
-        "benchmarks/groups_tuning.py",
+        section(args.foam),
     )
 
 
