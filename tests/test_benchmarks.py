@@ -265,3 +265,16 @@ def test_groups_tuning_draws_tuning_plates_and_refuses_held_out_seeds(monkeypatc
     for seed in (14142, 61803):
         with pytest.raises(SystemExit, match="held-out"):
             tuning.plates(seed)
+
+
+def test_groups_tuning_keeps_each_calibrations_runs_results_and_section_apart(monkeypatch):
+    tuning = _load("groups_tuning", monkeypatch)
+    # The paper calibration's (the default) stay where they were written before --foam.
+    assert tuning.foam_suffix("paper") == ""
+    assert tuning.results_path("paper") == tuning.RESULTS
+    assert tuning.section("paper") == "benchmarks/groups_tuning.py"
+    assert tuning.foam_suffix("reference") == "-reference"
+    assert tuning.results_path("reference").name == "groups-tuning-reference.json"
+    assert tuning.section("reference") != tuning.section("paper")
+    rig = tuning.calibrated_rig("reference")
+    assert rig.keywords == {"calibration": "reference"}
