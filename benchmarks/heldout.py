@@ -10,8 +10,13 @@ the empty plate's false groups into BENCHMARKS.md and benchmarks/results/heldout
 
 ``--set third`` runs the third held-out set (`third_heldout_set()`, `THIRD_HELDOUT_SEED`: more
 single and sparse plates) into its own directory, results file and BENCHMARKS.md block; the
-default ``--set new`` is the fresh set's run as it was. A killed run resumes where it stopped;
-``--report-only`` writes the tables from the episodes finished so far without running any.
+default ``--set new`` is the fresh set's run as it was. ``--set fourth`` runs the fourth
+(`fourth_heldout_set()`, `FOURTH_HELDOUT_SEED`, the third's make-up) likewise. ``--foam reference``
+runs a set under the `reference` foam calibration (`palpate.sim.calibration`; the rig reports that
+calibration's footprint, which the policies read, and the coverage bound uses it) into its own
+directory, results file and block; the default `paper` calibration's stay as they were. A killed
+run resumes where it stopped; ``--report-only`` writes the tables from the episodes finished so
+far without running any.
 """
 
 from __future__ import annotations
@@ -39,10 +44,12 @@ from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
 from palpate.explore.sweeps.reading import load_sweep
 from palpate.explore.sweeps.summaries import SweepResult
 from palpate.explore.views.tables import markdown_lines, text_table
-from palpate.sim import sim_rig
+from palpate.sim.calibration import CALIBRATIONS, DEFAULT_CALIBRATION
 from palpate.sim.families import (
+    FOURTH_HELDOUT_SEED,
     NEW_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
+    fourth_heldout_set,
     generate_family,
     lone_heavy_set,
     new_heldout_set,
@@ -50,6 +57,7 @@ from palpate.sim.families import (
 )
 from palpate.sim.params import measured_footprint
 from palpate.sim.plate import BeadConfiguration, PlateGeometry
+from palpate.sim.rig import calibrated_rig
 
 MARKS = (8, 16, 32, 64)
 AGAINST = ("raster", "random")
@@ -63,7 +71,7 @@ class HeldoutSet(NamedTuple):
     """One held-out set: its seed, its plates, and where its run and results go.
 
     Attributes:
-        name: ``new`` (the fresh set, run once) or ``third``.
+        name: ``new`` (the fresh set, run once), ``third``, ``fourth`` or ``dev``.
         seed: The set's seed in `palpate.sim.families`.
         draw: ``(per_family, lone_per_family) -> plates`` (the fresh set has no lone count).
         label: How the generated text names it.
@@ -104,6 +112,16 @@ SETS = {
         ROOT / "runs" / "heldout-third",
         "benchmarks/heldout.py --set third",
     ),
+    "fourth": HeldoutSet(
+        "fourth",
+        FOURTH_HELDOUT_SEED,
+        fourth_heldout_set,
+        "The fourth held-out set (`fourth_heldout_set()`, the third set's make-up",
+        ("proposed", "random", "raster", "search-footprint"),
+        ROOT / "benchmarks" / "results" / "heldout-fourth.json",
+        ROOT / "runs" / "heldout-fourth",
+        "benchmarks/heldout.py --set fourth",
+    ),
     # The third set's make-up drawn from the development seed: a tuning plate set that runs
     # this script end to end (the held-out seeds' plates stay unseen).
     "dev": HeldoutSet(
@@ -117,6 +135,21 @@ SETS = {
         "benchmarks/heldout.py --set dev",
     ),
 }
+
+
+def under_foam(held: HeldoutSet, foam: str) -> HeldoutSet:
+    """``held`` under a foam calibration: its own run directory, results file and block.
+
+    The default calibration's are the set's own, so the runs already reported stay where they are.
+    """
+    if foam == DEFAULT_CALIBRATION:
+        return held
+    return held._replace(
+        label=f"{held.label}, under the `{foam}` foam calibration",
+        results=held.results.with_name(f"{held.results.stem}-{foam}{held.results.suffix}"),
+        out=held.out.with_name(f"{held.out.name}-{foam}"),
+        script=f"{held.script} --foam {foam}",
+    )
 
 
 def plan(
@@ -235,16 +268,19 @@ def raster_of(rows: Sequence, summary) -> int | None:
     return None
 
 
-def lone_beads(result: SweepResult, best: str) -> tuple[list[str], dict[str, float]]:
+def lone_beads(
+    result: SweepResult, best: str, foam: str = DEFAULT_CALIBRATION
+) -> tuple[list[str], dict[str, float]]:
     """Single and sparse plates: presses until every bead is found against the coverage bound.
 
     The bound: a press probes at most m holes weighted by P(felt) (the measured footprint), so k
     presses find one given bead with probability at most k m / N; all b lone beads at once with
-    at most (k m / N)^b, whose median is at k = N / m 0.5^(1 / b).
+    at most (k m / N)^b, whose median is at k = N / m 0.5^(1 / b). The footprint is ``foam``'s,
+    the one the rig reported.
     """
     plate = PlateGeometry()
     holes = plate.rows * plate.cols
-    per_press = holes_per_press(measured_footprint(plate.press_depth_mm), plate.pitch_mm)
+    per_press = holes_per_press(measured_footprint(plate.press_depth_mm, foam), plate.pitch_mm)
     lines = [
         f"Coverage bound: a press probes at most {per_press:.2f} of the {holes} holes weighted by "
         "P(felt); b lone beads are all found with probability at most (k m / N)^b, median at "
@@ -329,8 +365,15 @@ def main() -> None:
     parser.add_argument("--budget", default="8,16,112", help="P,E,M (a smoke run: 8,4,4)")
     parser.add_argument("--out", type=Path, default=None, help="default: the set's")
     parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
+    parser.add_argument(
+        "--foam",
+        choices=sorted(CALIBRATIONS),
+        default=DEFAULT_CALIBRATION,
+        help="the simulated sensor's contact calibration (palpate.sim.calibration)",
+    )
     args = parser.parse_args()
-    held_set = SETS[args.set]
+    held_set = under_foam(SETS[args.set], args.foam)
+    rig = calibrated_rig(args.foam)
     out = args.out or held_set.out
     named = args.methods.split(",") if args.methods else held_set.methods
     methods = list(dict.fromkeys([*named, args.best]))
@@ -347,14 +390,14 @@ def main() -> None:
             empty_parts.append(load_sweep(empty_dir) if empty_dir.is_dir() else None)
             continue
         held_plan = plan(stage_methods, args.seeds, args.per_family, budget, held_set, args.lone)
-        held_parts.append(run_sweep(held_plan, plates_dir, sim_rig, workers=args.workers))
+        held_parts.append(run_sweep(held_plan, plates_dir, rig, workers=args.workers))
         empty_sweep = empty_plan(stage_empty, args.empty_seeds, budget, held_set.seed)
-        empty_parts.append(run_sweep(empty_sweep, empty_dir, sim_rig, workers=args.workers))
+        empty_parts.append(run_sweep(empty_sweep, empty_dir, rig, workers=args.workers))
     held, empty = _merged(out / "plates", held_parts), _merged(out / "empty", empty_parts)
     wall = time.perf_counter() - started
     pair_lines, won = paired(held, args.best)
     large, large_ratios = large_objects(held, args.best)
-    lone, lone_ratios = lone_beads(held, args.best)
+    lone, lone_ratios = lone_beads(held, args.best, args.foam)
     empty_lines, false = empty_plate(empty)
     worker_min = sum(s.wall_s for s in held.summaries + empty.summaries) / 60
     targets = [
@@ -410,6 +453,7 @@ def main() -> None:
     ]
     report = {"commit": commit(), "wall_s": wall, "best": args.best, "targets": targets}
     report |= {"set": held_set.name, "seed": held_set.seed, "episodes": len(held.summaries)}
+    report |= {"foam": args.foam}
     publish(held_set.results, report, args.markdown, lines, held_set.script)
 
 

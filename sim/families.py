@@ -19,8 +19,10 @@ __all__ = [
     "FIRST_FAMILIES",
     "HELDOUT_SEED",
     "NEW_HELDOUT_SEED",
+    "FOURTH_HELDOUT_SEED",
     "THIRD_HELDOUT_SEED",
     "family_set",
+    "fourth_heldout_set",
     "generate_family",
     "lone_heavy_set",
     "new_heldout_set",
@@ -38,6 +40,10 @@ NEW_HELDOUT_SEED = 61_803
 # has more single and sparse plates (`third_heldout_set`): two plates each could not rank
 # lone-bead search.
 THIRD_HELDOUT_SEED = 14_142
+# The seed of the fourth held-out set (issue 19's third fresh round), chosen by the lead before
+# any plate of it was drawn: run once, after every method, setting and the best policy
+# (`search-footprint-paced`) were fixed, in the third set's make-up so the two read side by side.
+FOURTH_HELDOUT_SEED = 57_721
 
 # 5 x 5 capitals, drawn top row first; "#" is a bead.
 _FONT = {
@@ -285,6 +291,17 @@ def third_heldout_set(
 ) -> dict[str, BeadConfiguration]:
     """The third held-out set: `lone_heavy_set` under `THIRD_HELDOUT_SEED`."""
     return lone_heavy_set(THIRD_HELDOUT_SEED, per_family, lone_per_family)
+
+
+def fourth_heldout_set(
+    per_family: int = 1, lone_per_family: int = 4
+) -> dict[str, BeadConfiguration]:
+    """The fourth held-out set: `lone_heavy_set` under `FOURTH_HELDOUT_SEED`.
+
+    The defaults are the third set's make-up as it was run: four single and four sparse plates,
+    one plate of every other family.
+    """
+    return lone_heavy_set(FOURTH_HELDOUT_SEED, per_family, lone_per_family)
 
 
 def lone_heavy_set(
