@@ -17,9 +17,9 @@ from palpate.sim.plate import BeadConfiguration, generate
 __all__ = [
     "FAMILIES",
     "FIRST_FAMILIES",
+    "FOURTH_HELDOUT_SEED",
     "HELDOUT_SEED",
     "NEW_HELDOUT_SEED",
-    "FOURTH_HELDOUT_SEED",
     "THIRD_HELDOUT_SEED",
     "family_set",
     "fourth_heldout_set",
