@@ -256,13 +256,28 @@ def test_heldout_stages_run_the_first_methods_and_the_best_alone_on_the_empty_pl
     assert heldout.SETS["new"].script == "benchmarks/heldout.py"  # its block stays where it was
 
 
+def test_heldout_fourth_set_and_the_reference_calibration_have_their_own_runs_and_blocks(
+    monkeypatch,
+):
+    heldout = _load("heldout", monkeypatch)
+    third, fourth = heldout.SETS["third"], heldout.SETS["fourth"]
+    assert fourth.seed not in {s.seed for name, s in heldout.SETS.items() if name != "fourth"}
+    assert list(fourth.draw(1, 4)) == list(third.draw(1, 4))  # the third's make-up
+    assert heldout.under_foam(third, "paper") == third  # the third set's block stays as it was
+    reference = heldout.under_foam(fourth, "reference")
+    assert reference.script == "benchmarks/heldout.py --set fourth --foam reference"
+    assert reference.out != fourth.out and reference.results != fourth.results
+    assert reference.results.name == "heldout-fourth-reference.json"
+    assert reference.seed == fourth.seed and reference.methods == fourth.methods
+
+
 def test_groups_tuning_draws_tuning_plates_and_refuses_held_out_seeds(monkeypatch):
     tuning = _load("groups_tuning", monkeypatch)
     plates = tuning.plates(7)
     families = [tuning.family(name) for name in plates]
     assert len(plates) == 16 and families.count("sparse") == families.count("single") == 4
     assert "empty" not in families
-    for seed in (14142, 61803):
+    for seed in (14142, 61803, 57721):
         with pytest.raises(SystemExit, match="held-out"):
             tuning.plates(seed)
 

@@ -6,10 +6,12 @@ from palpate.explore import ConfigurationError
 from palpate.sim.families import (
     FAMILIES,
     FIRST_FAMILIES,
+    FOURTH_HELDOUT_SEED,
     HELDOUT_SEED,
     NEW_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
     family_set,
+    fourth_heldout_set,
     generate_family,
     lone_heavy_set,
     new_heldout_set,
@@ -119,3 +121,14 @@ def test_the_third_held_out_set_is_its_own_seeds():
     third = third_heldout_set()
     assert list(third) == list(lone_heavy_set(THIRD_HELDOUT_SEED))
     assert all(third[name] == c for name, c in lone_heavy_set(THIRD_HELDOUT_SEED).items())
+
+
+def test_the_fourth_held_out_set_is_its_own_seed_in_the_third_sets_make_up():
+    assert FOURTH_HELDOUT_SEED not in (HELDOUT_SEED, NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, 1, 2)
+    fourth = fourth_heldout_set()
+    families = [name.rpartition("-")[0] for name in fourth]
+    assert families.count("single") == 4 and families.count("sparse") == 4
+    assert set(families) == set(FAMILIES) and len(fourth) == len(FAMILIES) + 6
+    assert all(fourth[name] == c for name, c in lone_heavy_set(FOURTH_HELDOUT_SEED, 1, 4).items())
+    third = third_heldout_set(1, 4)
+    assert any(fourth[name] != third[name] for name in fourth if name != "empty-0")
