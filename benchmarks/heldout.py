@@ -11,7 +11,10 @@ the empty plate's false groups into BENCHMARKS.md and benchmarks/results/heldout
 ``--set third`` runs the third held-out set (`third_heldout_set()`, `THIRD_HELDOUT_SEED`: more
 single and sparse plates) into its own directory, results file and BENCHMARKS.md block; the
 default ``--set new`` is the fresh set's run as it was. ``--set fourth`` runs the fourth
-(`fourth_heldout_set()`, `FOURTH_HELDOUT_SEED`, the third's make-up) likewise. ``--foam reference``
+(`fourth_heldout_set()`, `FOURTH_HELDOUT_SEED`, the third's make-up) likewise, ``--set fifth``
+the fifth (`fifth_heldout_set()`: run it with ``--per-family 3 --lone 12``, three times the
+fourth's plates). ``--empty-first N`` starts the empty plate's rig seeds at N: seeds 0-29 replay
+the same episodes in every set. ``--foam reference``
 runs a set under the `reference` foam calibration (`palpate.sim.calibration`; the rig reports that
 calibration's footprint, which the policies read, and the coverage bound uses it) into its own
 directory, results file and block; the default `paper` calibration's stay as they were. A killed
@@ -46,9 +49,11 @@ from palpate.explore.sweeps.summaries import SweepResult
 from palpate.explore.views.tables import markdown_lines, text_table
 from palpate.sim.calibration import CALIBRATIONS, DEFAULT_CALIBRATION
 from palpate.sim.families import (
+    FIFTH_HELDOUT_SEED,
     FOURTH_HELDOUT_SEED,
     NEW_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
+    fifth_heldout_set,
     fourth_heldout_set,
     generate_family,
     lone_heavy_set,
@@ -122,6 +127,16 @@ SETS = {
         ROOT / "runs" / "heldout-fourth",
         "benchmarks/heldout.py --set fourth",
     ),
+    "fifth": HeldoutSet(
+        "fifth",
+        FIFTH_HELDOUT_SEED,
+        fifth_heldout_set,
+        "The fifth held-out set (`fifth_heldout_set()`, three times the fourth set's plates",
+        ("proposed", "random", "raster"),
+        ROOT / "benchmarks" / "results" / "heldout-fifth.json",
+        ROOT / "runs" / "heldout-fifth",
+        "benchmarks/heldout.py --set fifth",
+    ),
     # The third set's make-up drawn from the development seed: a tuning plate set that runs
     # this script end to end (the held-out seeds' plates stay unseen).
     "dev": HeldoutSet(
@@ -168,13 +183,17 @@ def plan(
 
 
 def empty_plan(
-    methods: Sequence[str], seeds: int, budget: Budget, seed: int = NEW_HELDOUT_SEED
+    methods: Sequence[str],
+    seeds: int,
+    budget: Budget,
+    seed: int = NEW_HELDOUT_SEED,
+    first: int = 0,
 ) -> SweepPlan:
-    """Every method on the empty plate over ``seeds`` seeds (false groups)."""
+    """Every method on the empty plate over ``seeds`` rig seeds from ``first`` (false groups)."""
     empty = generate_family("empty", np.random.default_rng([seed, 0, 0])).to_text()
     settings = EpisodeSettings(save_images=False)
     specs = [PolicySpec(m) for m in methods]
-    return SweepPlan({"empty-0": empty}, specs, range(seeds), budget, settings)
+    return SweepPlan({"empty-0": empty}, specs, range(first, first + seeds), budget, settings)
 
 
 def _mean(values: Sequence[float]) -> float:
@@ -343,6 +362,14 @@ def _stages(
     ]
 
 
+def _seeds(args: argparse.Namespace) -> str:
+    """The empty plate's rig seeds, as the tables name them."""
+    if not args.empty_first:
+        return f"{args.empty_seeds} seeds"
+    last = args.empty_first + args.empty_seeds - 1
+    return f"{args.empty_seeds} seeds ({args.empty_first}-{last})"
+
+
 def _merged(directory: Path, parts: Sequence[SweepResult | None]) -> SweepResult:
     """The stages' finished episodes as one result."""
     summaries = [s for part in parts if part is not None for s in part.summaries]
@@ -360,6 +387,12 @@ def main() -> None:
     parser.add_argument("--lone", type=int, default=5, help="single/sparse plates (third set)")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--empty-seeds", type=int, default=30)
+    parser.add_argument(
+        "--empty-first",
+        type=int,
+        default=0,
+        help="the empty plate's first rig seed (0-29 replay the same episodes every set)",
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--per-family", type=int, default=2, help="plates per family")
     parser.add_argument("--budget", default="8,16,112", help="P,E,M (a smoke run: 8,4,4)")
@@ -391,7 +424,11 @@ def main() -> None:
             continue
         held_plan = plan(stage_methods, args.seeds, args.per_family, budget, held_set, args.lone)
         held_parts.append(run_sweep(held_plan, plates_dir, rig, workers=args.workers))
-        empty_sweep = empty_plan(stage_empty, args.empty_seeds, budget, held_set.seed)
+        if not stage_empty:  # --empty-methods named the best alone: it ran in the first stage
+            continue
+        empty_sweep = empty_plan(
+            stage_empty, args.empty_seeds, budget, held_set.seed, args.empty_first
+        )
         empty_parts.append(run_sweep(empty_sweep, empty_dir, rig, workers=args.workers))
     held, empty = _merged(out / "plates", held_parts), _merged(out / "empty", empty_parts)
     wall = time.perf_counter() - started
@@ -411,7 +448,7 @@ def main() -> None:
         "- Lone beads within 1.25x the coverage bound's presses (median): "
         + ", ".join(f"{f} {r:.2f}" for f, r in lone_ratios.items())
         + f" ({'**met**' if all(r <= 1.25 for r in lone_ratios.values()) else '**not met**'}).",
-        f"- Empty plate, no false group at the end in any of {args.empty_seeds} seeds: "
+        f"- Empty plate, no false group at the end in any of {_seeds(args)}: "
         f"{false.get(args.best, 0)} episodes with one "
         f"({'**met**' if false.get(args.best, 0) == 0 else '**not met**'}).",
         f"- The whole benchmark under 30 min here: {worker_min / args.workers:.1f} min "
@@ -426,7 +463,7 @@ def main() -> None:
         f"the methods were fixed): {len(plates)} plates of {len({family_of(p) for p in plates})} "
         f"families x {args.seeds} seeds, budget {budget.prior} + {budget.exploration} + "
         f"{budget.mapping} (+{budget.total - budget.prior} past the prior), and the empty plate "
-        f"over {args.empty_seeds} seeds; `{args.best}` was named the best policy before the run. "
+        f"over {_seeds(args)}; `{args.best}` was named the best policy before the run. "
         f"{worker_min:.0f} min of worker time ({args.workers} workers)"
         + (", tables of the episodes finished so far." if args.report_only else "."),
         "",

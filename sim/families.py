@@ -16,12 +16,14 @@ from palpate.sim.plate import BeadConfiguration, generate
 
 __all__ = [
     "FAMILIES",
+    "FIFTH_HELDOUT_SEED",
     "FIRST_FAMILIES",
     "FOURTH_HELDOUT_SEED",
     "HELDOUT_SEED",
     "NEW_HELDOUT_SEED",
     "THIRD_HELDOUT_SEED",
     "family_set",
+    "fifth_heldout_set",
     "fourth_heldout_set",
     "generate_family",
     "lone_heavy_set",
@@ -44,6 +46,11 @@ THIRD_HELDOUT_SEED = 14_142
 # any plate of it was drawn: run once, after every method, setting and the best policy
 # (`search-footprint-paced`) were fixed, in the third set's make-up so the two read side by side.
 FOURTH_HELDOUT_SEED = 57_721
+# The seed of the fifth held-out set (issue 19's fourth fresh round), chosen before any plate of
+# it was drawn, after the fourth set was run and no method changed: the fourth set's policies on
+# three times its plates (`fifth_heldout_set`), as 16 plates let where the raster happens to start
+# decide the early checkpoints.
+FIFTH_HELDOUT_SEED = 27_182
 
 # 5 x 5 capitals, drawn top row first; "#" is a bead.
 _FONT = {
@@ -302,6 +309,16 @@ def fourth_heldout_set(
     one plate of every other family.
     """
     return lone_heavy_set(FOURTH_HELDOUT_SEED, per_family, lone_per_family)
+
+
+def fifth_heldout_set(
+    per_family: int = 3, lone_per_family: int = 12
+) -> dict[str, BeadConfiguration]:
+    """The fifth held-out set: `lone_heavy_set` under `FIFTH_HELDOUT_SEED`, three times the fourth.
+
+    Twelve single and twelve sparse plates, three of every other family: 48 plates.
+    """
+    return lone_heavy_set(FIFTH_HELDOUT_SEED, per_family, lone_per_family)
 
 
 def lone_heavy_set(

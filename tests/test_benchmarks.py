@@ -254,6 +254,11 @@ def test_heldout_stages_run_the_first_methods_and_the_best_alone_on_the_empty_pl
     assert single == [("", methods, ["b"])]  # the fresh set's run, as it was
     assert heldout.SETS["new"].seed != heldout.SETS["third"].seed
     assert heldout.SETS["new"].script == "benchmarks/heldout.py"  # its block stays where it was
+    fresh = heldout.empty_plan(["raster"], 30, heldout.Budget(2, 2, 2), first=1000)
+    assert list(fresh.seeds) == list(range(1000, 1030))
+    named = heldout.argparse.Namespace(empty_first=1000, empty_seeds=30)
+    assert heldout._seeds(named) == "30 seeds (1000-1029)"
+    assert heldout._seeds(heldout.argparse.Namespace(empty_first=0, empty_seeds=30)) == "30 seeds"
 
 
 def test_heldout_fourth_set_and_the_reference_calibration_have_their_own_runs_and_blocks(
@@ -277,7 +282,7 @@ def test_groups_tuning_draws_tuning_plates_and_refuses_held_out_seeds(monkeypatc
     families = [tuning.family(name) for name in plates]
     assert len(plates) == 16 and families.count("sparse") == families.count("single") == 4
     assert "empty" not in families
-    for seed in (14142, 61803, 57721):
+    for seed in (14142, 61803, 57721, 27182):
         with pytest.raises(SystemExit, match="held-out"):
             tuning.plates(seed)
 
@@ -320,3 +325,31 @@ def test_groups_tuning_keeps_each_calibrations_runs_results_and_section_apart(mo
     assert tuning.section("reference") != tuning.section("paper")
     rig = tuning.calibrated_rig("reference")
     assert rig.keywords == {"calibration": "reference"}
+
+
+def test_empty_plate_counts_false_groups_and_bounds_their_rate(monkeypatch, tmp_path):
+    from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
+
+    empty = _load("empty_plate", monkeypatch)
+    assert empty.seed_range("1000-1029") == range(1000, 1030)
+    for bad in ("1000", "30-a", "40-30"):
+        with pytest.raises(SystemExit, match="--seeds"):
+            empty.seed_range(bad)
+    # No false group in n episodes: the bound solves (1 - p)^n = 0.05.
+    assert empty.upper_bound(0, 30) == pytest.approx(1 - 0.05 ** (1 / 30))
+    # One in n: P(at most 1 | p) = 0.05, from the binomial distribution directly.
+    p = empty.upper_bound(1, 30)
+    assert (1 - p) ** 30 + 30 * p * (1 - p) ** 29 == pytest.approx(0.05)
+
+    def summary(seed: int, area: float) -> EpisodeSummary:
+        return EpisodeSummary(
+            f"empty-0/raster/s{seed}", "empty-0", "raster", seed, ["prior"],
+            {"fp_area_mm2": [area]}, None, {}, 1.0,
+        )  # fmt: skip
+
+    result = SweepResult(tmp_path, [summary(1000, 0.0), summary(1001, 12.5), summary(1002, 0.0)])
+    lines, rows = empty.table(result)
+    assert rows["raster"]["false"] == 1 and rows["raster"]["seeds"] == [1001]
+    assert lines[-1].startswith("| raster | 1/3 | 1001 | 12 |")
+    plan = empty.empty_sweep(["raster"], range(1000, 1002))
+    assert list(plan.seeds) == [1000, 1001] and list(plan.configurations) == ["empty-0"]

@@ -5,12 +5,14 @@ from scipy import ndimage
 from palpate.explore import ConfigurationError
 from palpate.sim.families import (
     FAMILIES,
+    FIFTH_HELDOUT_SEED,
     FIRST_FAMILIES,
     FOURTH_HELDOUT_SEED,
     HELDOUT_SEED,
     NEW_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
     family_set,
+    fifth_heldout_set,
     fourth_heldout_set,
     generate_family,
     lone_heavy_set,
@@ -132,3 +134,15 @@ def test_the_fourth_held_out_set_is_its_own_seed_in_the_third_sets_make_up():
     assert all(fourth[name] == c for name, c in lone_heavy_set(FOURTH_HELDOUT_SEED, 1, 4).items())
     third = third_heldout_set(1, 4)
     assert any(fourth[name] != third[name] for name in fourth if name != "empty-0")
+
+
+def test_the_fifth_held_out_set_is_a_new_seed_with_three_times_the_fourths_plates():
+    seen = (HELDOUT_SEED, NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, FOURTH_HELDOUT_SEED, 1, 2, 7, 1729)
+    assert FIFTH_HELDOUT_SEED not in seen
+    fifth = fifth_heldout_set()
+    families = [name.rpartition("-")[0] for name in fifth]
+    assert families.count("single") == 12 and families.count("sparse") == 12
+    others = [f for f in FAMILIES if f not in ("single", "sparse", "empty")]
+    assert all(families.count(f) == 3 for f in others) and len(fifth) == 48 + 1  # one empty
+    fourth = fourth_heldout_set()
+    assert all(fifth[name] != fourth[name] for name in fourth if not name.startswith("empty"))
