@@ -107,18 +107,16 @@ def main() -> None:
     seeds = seed_range(args.seeds)
     suffix = "" if args.foam == DEFAULT_CALIBRATION else f"-{args.foam}"
     out = args.out or ROOT / "runs" / f"empty-plate{suffix}"
-    started = time.perf_counter()
     plan = empty_sweep(args.policies.split(","), seeds)
     result = run_sweep(plan, out, calibrated_rig(args.foam), workers=args.workers)
-    wall = time.perf_counter() - started
     lines, rows = table(result)
     worker_min = sum(s.wall_s for s in result.summaries) / 60
     head = (
         f"Written by `{SCRIPT}` at commit `{commit()}` on {time.strftime('%Y-%m-%d')}; machine: "
         f"{machine()}. The empty plate under the `{args.foam}` calibration over rig seeds "
         f"{seeds.start}-{seeds.stop - 1} ({len(seeds)} episodes a policy, budget {BUDGET.prior} + "
-        f"{BUDGET.exploration} + {BUDGET.mapping}); {worker_min:.1f} min of worker time, "
-        f"{wall / 60:.1f} min of wall clock ({args.workers} workers)."
+        f"{BUDGET.exploration} + {BUDGET.mapping}); {worker_min:.1f} min of worker time "
+        f"({args.workers} workers)."
     )
     report = {"commit": commit(), "foam": args.foam, "seeds": [seeds.start, seeds.stop - 1]}
     results = ROOT / "benchmarks" / "results" / f"empty-plate{suffix}.json"
