@@ -95,7 +95,7 @@ def table(result: SweepResult) -> tuple[list[str], dict[str, dict[str, object]]]
 
 
 def main() -> None:
-    """Run (or with ``--report-only`` read) the sweep and publish the table."""
+    """Run the sweep (a rerun reads its finished episodes back) and publish the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="1000-1029", help="rig seeds FIRST-LAST")
     parser.add_argument("--policies", default=",".join(POLICIES))
