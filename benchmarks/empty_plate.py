@@ -14,20 +14,17 @@ from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
 from common import ROOT, commit, machine, publish
+from heldout import empty_plan
 from scipy import stats
 
-from palpate.explore.method.catalog import PolicySpec
-from palpate.explore.method.settings import Budget, EpisodeSettings
+from palpate.explore.method.settings import Budget
 from palpate.explore.sweeps.compare import at_mark
-from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+from palpate.explore.sweeps.experiment import run_sweep
 from palpate.explore.sweeps.summaries import SweepResult
 from palpate.sim.calibration import CALIBRATIONS, DEFAULT_CALIBRATION
-from palpate.sim.families import generate_family
 from palpate.sim.rig import calibrated_rig
 
 BUDGET = Budget(8, 16, 80)  # the third and fourth held-out sets'
@@ -49,14 +46,6 @@ def seed_range(text: str) -> range:
     if not seeds:
         raise SystemExit(f"--seeds {text!r}: FIRST is after LAST")
     return seeds
-
-
-def empty_sweep(policies: Sequence[str], seeds: range, budget: Budget = BUDGET) -> SweepPlan:
-    """Every policy on the empty plate over ``seeds``."""
-    empty = generate_family("empty", np.random.default_rng(0)).to_text()
-    settings = EpisodeSettings(save_images=False)
-    specs = [PolicySpec(p) for p in policies]
-    return SweepPlan({"empty-0": empty}, specs, seeds, budget, settings)
 
 
 def upper_bound(false: int, episodes: int, confidence: float = 0.95) -> float:
@@ -107,7 +96,7 @@ def main() -> None:
     seeds = seed_range(args.seeds)
     suffix = "" if args.foam == DEFAULT_CALIBRATION else f"-{args.foam}"
     out = args.out or ROOT / "runs" / f"empty-plate{suffix}"
-    plan = empty_sweep(args.policies.split(","), seeds)
+    plan = empty_plan(args.policies.split(","), len(seeds), BUDGET, first=seeds.start)
     result = run_sweep(plan, out, calibrated_rig(args.foam), workers=args.workers)
     lines, rows = table(result)
     worker_min = sum(s.wall_s for s in result.summaries) / 60

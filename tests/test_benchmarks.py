@@ -351,5 +351,3 @@ def test_empty_plate_counts_false_groups_and_bounds_their_rate(monkeypatch, tmp_
     lines, rows = empty.table(result)
     assert rows["raster"]["false"] == 1 and rows["raster"]["seeds"] == [1001]
     assert lines[-1].startswith("| raster | 1/3 | 1001 | 12 |")
-    plan = empty.empty_sweep(["raster"], range(1000, 1002))
-    assert list(plan.seeds) == [1000, 1001] and list(plan.configurations) == ["empty-0"]
