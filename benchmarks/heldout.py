@@ -344,6 +344,34 @@ def empty_plate(result: SweepResult) -> tuple[list[str], dict[str, int]]:
     return lines, false
 
 
+def _verdict(met: bool) -> str:
+    return "**met**" if met else "**not met**"
+
+
+def target_lines(
+    best: str,
+    won: bool,
+    large_ratios: dict[str, float],
+    lone_ratios: dict[str, float],
+    false_groups: int,
+    seeds: str,
+) -> list[str]:
+    """The issue's targets, one line each, with what was measured and whether each is met."""
+    return [
+        f"- `{best}` beats the raster and random on AP and groups found at every checkpoint "
+        f"(at least {WON_SHARE:.0%} of pairs won, Wilcoxon p < {P_LEVEL}): {_verdict(won)}.",
+        "- Objects larger than one hole, every group at IoU >= 0.5 in at most half the raster's "
+        "presses (median ratio <= 0.5): "
+        + ", ".join(f"{f} {r:.2f}" for f, r in large_ratios.items())
+        + f" ({_verdict(all(r <= 0.5 for r in large_ratios.values()))}).",
+        "- Lone beads within 1.25x the coverage bound's presses (median): "
+        + ", ".join(f"{f} {r:.2f}" for f, r in lone_ratios.items())
+        + f" ({_verdict(all(r <= 1.25 for r in lone_ratios.values()))}).",
+        f"- Empty plate, no false group at the end in any of {seeds}: {false_groups} episodes "
+        f"with one ({_verdict(false_groups == 0)}).",
+    ]
+
+
 def _stages(
     args: argparse.Namespace, methods: list[str], on_empty: list[str]
 ) -> list[tuple[str, list[str], list[str]]]:
@@ -437,23 +465,13 @@ def main() -> None:
     lone, lone_ratios = lone_beads(held, args.best, args.foam)
     empty_lines, false = empty_plate(empty)
     worker_min = sum(s.wall_s for s in held.summaries + empty.summaries) / 60
-    targets = [
-        f"- `{args.best}` beats the raster and random on AP and groups found at every checkpoint "
-        f"(at least {WON_SHARE:.0%} of pairs won, Wilcoxon p < {P_LEVEL}): "
-        f"{'**met**' if won else '**not met**'}.",
-        "- Objects larger than one hole, every group at IoU >= 0.5 in at most half the raster's "
-        "presses (median ratio <= 0.5): "
-        + ", ".join(f"{f} {r:.2f}" for f, r in large_ratios.items())
-        + f" ({'**met**' if all(r <= 0.5 for r in large_ratios.values()) else '**not met**'}).",
-        "- Lone beads within 1.25x the coverage bound's presses (median): "
-        + ", ".join(f"{f} {r:.2f}" for f, r in lone_ratios.items())
-        + f" ({'**met**' if all(r <= 1.25 for r in lone_ratios.values()) else '**not met**'}).",
-        f"- Empty plate, no false group at the end in any of {_seeds(args)}: "
-        f"{false.get(args.best, 0)} episodes with one "
-        f"({'**met**' if false.get(args.best, 0) == 0 else '**not met**'}).",
+    targets = target_lines(
+        args.best, won, large_ratios, lone_ratios, false.get(args.best, 0), _seeds(args)
+    )
+    targets.append(
         f"- The whole benchmark under 30 min here: {worker_min / args.workers:.1f} min "
-        f"({'**met**' if worker_min / args.workers < 30 else '**not met**'}).",
-    ]
+        f"({_verdict(worker_min / args.workers < 30)})."
+    )
     plates = sorted({s.configuration for s in held.summaries})
     lines = [
         f"Written by `benchmarks/heldout.py` at commit `{commit()}` on "

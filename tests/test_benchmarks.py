@@ -351,3 +351,49 @@ def test_empty_plate_counts_false_groups_and_bounds_their_rate(monkeypatch, tmp_
     lines, rows = empty.table(result)
     assert rows["raster"]["false"] == 1 and rows["raster"]["seeds"] == [1001]
     assert lines[-1].startswith("| raster | 1/3 | 1001 | 12 |")
+
+
+def test_site_maps_scores_every_episode_once_and_reads_the_scores_back(monkeypatch, tmp_path):
+    from palpate.explore.method.catalog import PolicySpec
+    from palpate.explore.method.settings import Budget, EpisodeSettings
+    from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+    from palpate.explore.sweeps.site_scores import site_series
+    from palpate.sim.families import generate_family
+    from palpate.sim.rig import sim_rig
+
+    site_maps = _load("site_maps", monkeypatch)
+    plate = generate_family("lines", 3).to_text()
+    settings = EpisodeSettings(metric_step_mm=1.0, save_images=False)
+    specs = [PolicySpec("raster"), PolicySpec("random")]
+    plan = SweepPlan({"lines-0": plate}, specs, range(1), Budget(2, 2, 2), settings)
+    run_sweep(plan, tmp_path / "plates-1", sim_rig, engine="inline")
+    first, computed = site_maps.scored(tmp_path, workers=1)
+    assert computed == 2
+    assert list(first) == ["plates-1"] and [s.policy for s in first["plates-1"]] == [
+        "raster",
+        "random",
+    ]
+    raster = first["plates-1"][0]
+    episode = tmp_path / "plates-1" / "episodes" / "lines-0" / "raster" / "s0"
+    expected = site_series(episode, full_at=(2 + 8,))
+    assert json.dumps(raster.series["iou_clusters"]) == json.dumps(expected["iou_clusters"])
+    assert raster.series["ce_clusters"]  # the classifier's own metrics stay beside them
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("every episode was scored already")
+
+    monkeypatch.setattr(site_maps, "ProcessPoolExecutor", refuse)
+    again, computed = site_maps.scored(tmp_path, workers=1)
+    assert computed == 0
+    assert json.dumps(again["plates-1"][1].series) == json.dumps(first["plates-1"][1].series)
+    # A line cut short by a stop is scored again, not read.
+    cache = tmp_path / site_maps.SCORES
+    cache.write_text(cache.read_text().splitlines()[0] + '\n{"episode": "plates-1/li')
+    monkeypatch.undo()
+    site_maps = _load("site_maps", monkeypatch)
+    assert site_maps.scored(tmp_path, workers=1)[1] == 1
+    rows = [json.loads(line) for line in cache.read_text().splitlines()]  # none damaged
+    assert [r["episode"] for r in rows] == [
+        "plates-1/lines-0/raster/s0",
+        "plates-1/lines-0/random/s0",
+    ]
