@@ -12,6 +12,8 @@ runs (and reports) the same under the `reference` foam calibration, into ``tSEED
 and ``empty-reference``, with its own results file and section of BENCHMARKS.md; the `paper`
 calibration's (the default) stay as they are. Held-out seeds are refused. `TUNING_SEEDS` lists
 the plate seeds drawn for this (1729 was new: no plate of it had been drawn before).
+``--report --site-map`` gives the tables under the map drawn on the holes (`site_maps.py`), with
+presses until every group is found at IoU >= 0.5 per family, in a section of its own.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from common import ROOT, commit, publish
 
 from palpate.explore.method.catalog import PolicySpec
 from palpate.explore.method.settings import Budget, EpisodeSettings
-from palpate.explore.sweeps.bounds import presses_to
+from palpate.explore.sweeps.bounds import presses_to, reach
 from palpate.explore.sweeps.compare import at_mark, compare
 from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
 from palpate.explore.sweeps.reading import load_sweep
@@ -193,12 +195,47 @@ def means(result: SweepResult, policies: Sequence[str]) -> list[str]:
     return lines
 
 
+def site_mapped(policies: Sequence[str], seeds: Sequence[int], suffix: str = "") -> SweepResult:
+    """The finished episodes of the policies on the plate seeds, scored with the site map."""
+    from site_maps import scored  # it imports heldout: only when asked
+
+    summaries = []
+    for seed in seeds:
+        directory = OUT / f"t{seed}{suffix}"
+        if directory.is_dir():
+            sweeps, _ = scored(directory, workers=2)
+            summaries += [s for policy in policies for s in sweeps.get(policy, [])]
+    return SweepResult(OUT, summaries)
+
+
+def iou_lines(result: SweepResult, policies: Sequence[str]) -> list[str]:
+    """Per family: presses until every group is found at IoU >= 0.5 (median, got there)."""
+    from heldout import LONE, every_group_with_iou
+
+    families = sorted({family(s.configuration) for s in result.summaries} - set(LONE))
+    lines = ["| family | " + " | ".join(policies) + " |", "|---|" + "---|" * len(policies)]
+    for fam in families:
+        cells = []
+        for policy in policies:
+            rows = [s for s in result.summaries if s.policy == policy]
+            got = reach([s for s in rows if family(s.configuration) == fam], every_group_with_iou)
+            cells.append(got.cell())
+        lines.append(f"| {fam} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def report(
-    policies: Sequence[str], seeds: Sequence[int], foam: str = DEFAULT_CALIBRATION
+    policies: Sequence[str],
+    seeds: Sequence[int],
+    foam: str = DEFAULT_CALIBRATION,
+    site_map: bool = False,
 ) -> list[str]:
     """The tables, as Markdown lines (``foam``: of that calibration's episodes)."""
     suffix = foam_suffix(foam)
-    result = gathered(policies, seeds, suffix=suffix)
+    if site_map:
+        result = site_mapped(policies, seeds, suffix)
+    else:
+        result = gathered(policies, seeds, suffix=suffix)
     marks = " | ".join(f"+{k}" for k in MARKS)
     wall = [s.wall_s for s in result.summaries]
     under = "" if foam == DEFAULT_CALIBRATION else f" under `--foam {foam}` at the 12 mm press"
@@ -217,10 +254,20 @@ def report(
         f"| pair | metric | {marks} (won/tied/lost, mean difference, Wilcoxon p) |",
         "|---|---|" + "---|" * len(MARKS),
     ]
-    for against in ("raster", "search-footprint"):
+    for against in [a for a in ("raster", "search-footprint") if a in policies]:
         for policy in policies:
             if policy not in (against, "raster"):
                 lines += paired_lines(result, policy, against)
+    if site_map:
+        lines[0] += " Scored with the map drawn on the holes (`benchmarks/site_maps.py`)."
+        return [
+            *lines,
+            "",
+            "Presses until every group is found with IoU >= 0.5 on the site map, median (got "
+            "there / episodes):",
+            "",
+            *iou_lines(result, policies),
+        ]
     lines += [
         "",
         "| family | policy | episodes where the map found every bead | median presses "
@@ -269,6 +316,7 @@ def main() -> None:
         help="the simulated sensor's contact calibration (palpate.sim.calibration)",
     )
     parser.add_argument("--report", action="store_true", help="tables of finished episodes only")
+    parser.add_argument("--site-map", action="store_true", help="the tables under the site map")
     parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
     args = parser.parse_args()
     policies = args.policies.split(",")
@@ -280,15 +328,13 @@ def main() -> None:
         plates(seed)  # refuses a held-out seed before anything runs
     if not args.report:
         run(policies, seeds, args.seeds, args.empty_seeds, args.deep, args.foam)
-    lines = report(policies, seeds, args.foam)
+    lines = report(policies, seeds, args.foam, args.site_map)
     report_ = {"commit": commit(), "plate_seeds": seeds, "policies": policies, "markdown": lines}
-    publish(
-        results_path(args.foam),
-        {**report_, "foam": args.foam},
-        args.markdown,
-        lines,
-        section(args.foam),
-    )
+    results, block = results_path(args.foam), section(args.foam)
+    if args.site_map:
+        results = results.with_name(f"{results.stem}-site-map{results.suffix}")
+        block = f"{block} --site-map"
+    publish(results, {**report_, "foam": args.foam}, args.markdown, lines, block)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from common import ROOT, commit, machine, publish
@@ -239,7 +239,7 @@ def _median_until(rows: Sequence, until) -> tuple[float, int, int]:
     return got.median_presses, got.reached, got.episodes
 
 
-def _every_group_with_iou(s) -> int | None:
+def every_group_with_iou(s) -> int | None:
     """Presses until every group is found and IoU >= 0.5 (both at once)."""
     every, iou = presses_to(s, "recall_groups", 1.0), presses_to(s, "iou_clusters", 0.5)
     return None if every is None or iou is None else max(every, iou)
@@ -260,10 +260,10 @@ def large_objects(result: SweepResult, best: str) -> tuple[list[str], dict[str, 
         cells = []
         for policy in result.policies():
             rows = [s for s in mine if s.policy == policy]
-            median, got, of = _median_until(rows, _every_group_with_iou)
+            median, got, of = _median_until(rows, every_group_with_iou)
             cells.append(f"{'-' if math.isnan(median) else f'{median:g}'} ({got}/{of})")
         pairs = [
-            (_every_group_with_iou(s), raster)
+            (every_group_with_iou(s), raster)
             for s in mine
             if s.policy == best and (raster := raster_of(mine, s)) is not None
         ]
@@ -283,7 +283,7 @@ def raster_of(rows: Sequence, summary) -> int | None:
             summary.configuration,
             summary.seed,
         ):
-            return _every_group_with_iou(s)
+            return every_group_with_iou(s)
     return None
 
 
@@ -370,6 +370,46 @@ def target_lines(
         f"- Empty plate, no false group at the end in any of {seeds}: {false_groups} episodes "
         f"with one ({_verdict(false_groups == 0)}).",
     ]
+
+
+def set_tables(
+    held: SweepResult, empty: SweepResult, best: str, foam: str, seeds: str, on: str = ""
+) -> tuple[list[str], list[str], dict[str, Any]]:
+    """A set's tables (Markdown lines), its targets, and what they measured.
+
+    Args:
+        held: The episodes on the set's plates.
+        empty: The episodes on the empty plate.
+        best: The policy named best before the run.
+        foam: The calibration the set ran under (the coverage bound's footprint).
+        seeds: How the tables name the empty plate's rig seeds.
+        on: The map the metrics are of, as the text names it ("": the classifier's).
+    """
+    pair_lines, won = paired(held, best)
+    large, large_ratios = large_objects(held, best)
+    lone, lone_ratios = lone_beads(held, best, foam)
+    empty_lines, false = empty_plate(empty)
+    lines = [
+        *checkpoint_rows(held),
+        "",
+        f"`{best}` paired against the baselines (pairs: plate x seed):",
+        "",
+        *pair_lines,
+        "",
+        f"Presses until every group is found with IoU >= 0.5{f' on the {on}' if on else ''}, "
+        "median over the episodes that got there (got there / episodes):",
+        "",
+        *large,
+        "",
+        *lone,
+        "",
+        "Empty plate:",
+        "",
+        *empty_lines,
+    ]
+    targets = target_lines(best, won, large_ratios, lone_ratios, false.get(best, 0), seeds)
+    measured = {"large_ratios": large_ratios, "lone_ratios": lone_ratios, "false_groups": false}
+    return lines, targets, measured
 
 
 def _stages(
@@ -460,14 +500,8 @@ def main() -> None:
         empty_parts.append(run_sweep(empty_sweep, empty_dir, rig, workers=args.workers))
     held, empty = _merged(out / "plates", held_parts), _merged(out / "empty", empty_parts)
     wall = time.perf_counter() - started
-    pair_lines, won = paired(held, args.best)
-    large, large_ratios = large_objects(held, args.best)
-    lone, lone_ratios = lone_beads(held, args.best, args.foam)
-    empty_lines, false = empty_plate(empty)
     worker_min = sum(s.wall_s for s in held.summaries + empty.summaries) / 60
-    targets = target_lines(
-        args.best, won, large_ratios, lone_ratios, false.get(args.best, 0), _seeds(args)
-    )
+    body, targets, _ = set_tables(held, empty, args.best, args.foam, _seeds(args))
     targets.append(
         f"- The whole benchmark under 30 min here: {worker_min / args.workers:.1f} min "
         f"({_verdict(worker_min / args.workers < 30)})."
@@ -485,22 +519,7 @@ def main() -> None:
         f"{worker_min:.0f} min of worker time ({args.workers} workers)"
         + (", tables of the episodes finished so far." if args.report_only else "."),
         "",
-        *checkpoint_rows(held),
-        "",
-        f"`{args.best}` paired against the baselines (pairs: plate x seed):",
-        "",
-        *pair_lines,
-        "",
-        "Presses until every group is found with IoU >= 0.5, median over the episodes that got "
-        "there (got there / episodes):",
-        "",
-        *large,
-        "",
-        *lone,
-        "",
-        "Empty plate:",
-        "",
-        *empty_lines,
+        *body,
         "",
         "Targets:",
         "",

@@ -25,17 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from common import ROOT, commit, machine, publish
-from heldout import (
-    MARKS,
-    SETS,
-    checkpoint_rows,
-    empty_plate,
-    large_objects,
-    lone_beads,
-    paired,
-    target_lines,
-    under_foam,
-)
+from heldout import MARKS, SETS, set_tables, under_foam
 from threadpoolctl import threadpool_limits
 
 from palpate.explore.sweeps.compare import at_mark
@@ -145,12 +135,12 @@ def main() -> None:
     held = SweepResult(out / "plates", plates)
     recorded = [s for n in sweeps if n.startswith("plates") for s in load_sweep(out / n).summaries]
     classifier = SweepResult(out / "plates", recorded)
-    pair_lines, won = paired(held, args.best)
-    large, large_ratios = large_objects(held, args.best)
-    lone, lone_ratios = lone_beads(held, args.best, args.foam)
-    empty_lines, false = empty_plate(SweepResult(out / "empty", empty))
     seeds = sorted({s.seed for s in empty})
     seeds_text = f"{len(seeds)} seeds ({seeds[0]}-{seeds[-1]})" if seeds else "no seeds"
+    empty_result = SweepResult(out / "empty", empty)
+    body, targets, measured = set_tables(
+        held, empty_result, args.best, args.foam, seeds_text, "site map"
+    )
     lines = [
         f"Written by `{SCRIPT}` at commit `{commit()}` on {time.strftime('%Y-%m-%d')}; machine: "
         f"{machine()}.",
@@ -167,32 +157,15 @@ def main() -> None:
         "",
         "Under the site map:",
         "",
-        *checkpoint_rows(held),
-        "",
-        f"`{args.best}` paired against the baselines (pairs: plate x seed):",
-        "",
-        *pair_lines,
-        "",
-        "Presses until every group is found with IoU >= 0.5 on the site map, median over the "
-        "episodes that got there (got there / episodes):",
-        "",
-        *large,
-        "",
-        *lone,
-        "",
-        "Empty plate:",
-        "",
-        *empty_lines,
+        *body,
         "",
         "Targets, under the site map:",
         "",
-        *target_lines(
-            args.best, won, large_ratios, lone_ratios, false.get(args.best, 0), seeds_text
-        ),
+        *targets,
     ]
     report = {"commit": commit(), "set": held_set.name, "foam": args.foam, "best": args.best}
     report |= {"episodes": len(plates) + len(empty), "metrics": list(SITE_METRICS)}
-    report |= {"large_ratios": large_ratios, "lone_ratios": lone_ratios, "false_groups": false}
+    report |= measured
     results = ROOT / "benchmarks" / "results" / f"site-maps-{held_set.out.name}.json"
     publish(results, report, args.markdown, lines, _script(held_set.script))
 
