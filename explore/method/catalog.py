@@ -246,6 +246,15 @@ METHODS: dict[str, Method] = {
         ),
         fixed=True,
     ),
+    "search-footprint-sites": Method(
+        "search-footprint-paced whose mapping also presses beside a found group until the "
+        "classifier's p is below 0.5 at each neighbouring hole no press felt (the map drawn on "
+        "the holes agrees with the presses; tuned on tuning plates only, after the fifth set)",
+        lambda spec: FootprintSearchPolicy(
+            cover_first=True, cover_pace=0.875, cover_slack=6.0, site_stop=True, name=spec.key
+        ),
+        fixed=True,
+    ),
     "search-footprint-release": Method(
         "search-footprint with a lower worth of mapping (map_weight 0.15): a found group's "
         "boundary waits until fresh ground pays less, so presses go to the search sooner "

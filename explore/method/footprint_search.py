@@ -123,6 +123,10 @@ class FootprintSearchPolicy(SearchMapPolicy):
             before any mapping or second look (confirmations still come first). At 0.875 and
             6 the 85 tiles of the paper's plate are all pressed by press 104 at the latest.
         cover_slack: Presses the search may fall behind that pace (mapping a group found early).
+        site_stop: Also keep a hole next to a found group open while the classifier's p there
+            is at least 0.5 and its miss chance above ``residual``: what the map drawn on the
+            holes (`SiteMap`) calls present though no press felt it. Mapping then goes on until
+            that map agrees with the presses, not only until the footprint has looked.
     """
 
     footprint: Footprint | None = None
@@ -133,6 +137,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
     cover_first: bool = False
     cover_pace: float = 0.0
     cover_slack: float = 0.0
+    site_stop: bool = False
     name: str = "search-footprint"
     _episode_footprint: Footprint | None = field(default=None, init=False, repr=False)
 
@@ -229,6 +234,9 @@ class FootprintSearchPolicy(SearchMapPolicy):
                 return self._per_second(state, plan, paced)
         if self.map_weight > 0:
             frontier = self._boundary(coverage)
+            if self.site_stop:
+                drawn = coverage.near_found() & ~coverage.found & (p >= 0.5)
+                frontier |= drawn & (coverage.miss > self.residual)
             score += self.map_weight * boundary_gain(
                 felt, frontier, p, coverage.miss, self.boundary_residual
             )
@@ -264,6 +272,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
                 if self.cover_pace > 0
                 else {}  # a run recorded before the pace existed still resumes
             ),
+            **({"site_stop": True} if self.site_stop else {}),
             **self._footprint_description(),
         }
 

@@ -246,3 +246,34 @@ def test_the_pace_presses_a_tile_whenever_the_search_falls_behind():
         .describe()["cover_pace"]
         == 0.875
     )
+
+
+def _classifier_after(result, settings):
+    """The episode's last classifier, rebuilt at its recorded theta from its observations."""
+    import dataclasses
+
+    from palpate.explore.method.observations import Observations
+
+    points = Observations.concat([s.observations for s in result.steps])
+    params = dataclasses.replace(settings.gp, theta=result.steps[-1].theta, optimize=False)
+    return params.build().fit(points.xy, points.labels)
+
+
+@pytest.mark.parametrize("site_stop", [False, True])
+def test_the_site_stop_maps_until_no_unfelt_hole_beside_a_group_is_drawn(site_stop):
+    """A diagonal pair: the square's other two holes, next to both beads, are drawn as present.
+
+    Without the site stop the footprint has looked at them and mapping stops with the
+    classifier's p still above 0.5 there; with it, mapping presses beside them until it is not.
+    """
+    from palpate.explore.method.settings import EpisodeSettings
+
+    pair = [hole(1, 2), hole(2, 3)]
+    policy = FootprintSearchPolicy(map_weight=2.0, site_stop=site_stop)
+    settings = PolicySpec("search-map").settings(EpisodeSettings(save_images=False))
+    result = _run(PlateRig(pair), policy, Budget(4, 30, 0))
+    coverage = policy.coverage
+    p = _classifier_after(result, settings).proba(coverage.sites)
+    beside = coverage.near_found() & ~coverage.found
+    drawn_unfelt = beside & (p >= 0.5) & (coverage.miss > policy.residual)
+    assert drawn_unfelt.any() != site_stop
