@@ -249,7 +249,8 @@ METHODS: dict[str, Method] = {
     "search-footprint-sites": Method(
         "search-footprint-paced whose mapping also presses beside a found group until the "
         "classifier's p is below 0.5 at each neighbouring hole no press felt (the map drawn on "
-        "the holes agrees with the presses; tuned on tuning plates only, after the fifth set)",
+        "the holes agrees with the presses; measured on tuning plates only, after the fifth set: "
+        "it presses as -paced does in most pairs)",
         lambda spec: FootprintSearchPolicy(
             cover_first=True, cover_pace=0.875, cover_slack=6.0, site_stop=True, name=spec.key
         ),

@@ -25,9 +25,9 @@ class SiteMap:
     A cell's value is the largest t for which it lies in the region that the sites of p >= t
     would cover if they held objects: the discs of the region's radius around them, closed (a
     dilation, then an erosion) by a disc of ``closing_mm``, as the ground truth's ``clusters``
-    mask joins neighbouring beads (ARCHITECTURE.md, "Metrics"). So ``{map > 0.5}`` is exactly
-    the clusters mask of the sites the classifier calls present, and a cell no site's disc or
-    closing reaches is 0: objects sit on sites only.
+    mask joins neighbouring beads (ARCHITECTURE.md, "Metrics"). So ``{map > 0.5}`` is the
+    clusters mask of the sites the classifier calls present (to the grid's resolution, below),
+    and a cell no site's disc or closing reaches is 0: objects sit on sites only.
 
     Grey-level closing commutes with thresholds, so the whole map is one dilation (each cell
     takes the highest p of the sites within radius + closing) and one erosion by the closing
@@ -35,7 +35,7 @@ class SiteMap:
     closing disc at grid points only, which would count a cell as covered up to about half a
     step beyond the continuous closing, so the dilation reaches 0.4 steps less: against the
     ground truth's closing on a 0.1 mm raster, random plates at 0.5 mm then get no cell too
-    many and miss 1.3 % of the clusters' cells, in the gaps' rims.
+    many and miss 1-2 % of the clusters' cells, in the gaps' rims.
 
     Args:
         region: The sites and the objects' radius (`Rig.object_region`).
