@@ -57,6 +57,8 @@ def scored(out: Path, workers: int) -> tuple[dict[str, list[EpisodeSummary]], in
     Scores already in ``out/site-maps.jsonl`` for the same episode (its identity) are read
     back; the others (and a line cut short) are computed and added.
     """
+    if not out.is_dir():
+        raise SystemExit(f"{out}: no recorded runs there (run benchmarks/heldout.py first)")
     cache = out / SCORES
     known: dict[str, dict[str, list[float]]] = {}
     sweeps = {p.name: load_sweep(p) for p in sorted(out.iterdir()) if SweepDirectory.holds_sweep(p)}

@@ -362,6 +362,8 @@ def test_site_maps_scores_every_episode_once_and_reads_the_scores_back(monkeypat
     from palpate.sim.rig import sim_rig
 
     site_maps = _load("site_maps", monkeypatch)
+    with pytest.raises(SystemExit, match="no recorded runs"):
+        site_maps.scored(tmp_path / "not-run", workers=1)
     plate = generate_family("lines", 3).to_text()
     settings = EpisodeSettings(metric_step_mm=1.0, save_images=False)
     specs = [PolicySpec("raster"), PolicySpec("random")]
