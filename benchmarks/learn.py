@@ -1,13 +1,15 @@
 """A policy learned in the env: PPO (stable-baselines3) on generated plates, judged as a policy.
 
 ``train`` learns in a vector of env processes at the env's defaults (fast reward, staged refit,
-computed relief) on plates the env generates; ``evaluate`` runs the learned policy, ``random``
+computed relief) on plates the env generates, with a Gaussian action (``--design gaussian``) or
+a choice among the pooled map's cells scored by a convolution (``--design cells``,
+`learn_cells`); ``evaluate`` runs the learned policies, ``random``
 and the leaderboard's best (``search-footprint``) through `PolicyAgent` on the bundled and the
 third held-out plates (the same plates, seeds and metrics for all); ``report`` writes the
 tables, the paired test of AP at +16 and BENCHMARKS.md's block. Needs the ``learn`` extra.
 
-    python benchmarks/learn.py train [--steps 200000] [--envs 2] [--seed 0]
-    python benchmarks/learn.py evaluate [--policies ppo,ppo-mean,random,search-footprint]
+    python benchmarks/learn.py train [--design gaussian|cells] [--steps 200000] [--envs 2]
+    python benchmarks/learn.py evaluate [--policies ppo,ppo-mean,ppo-cells,random,...]
     python benchmarks/learn.py report
 """
 
@@ -42,9 +44,31 @@ from palpate.sim.plate import BeadConfiguration, bundled_configurations
 
 RESULTS = ROOT / "benchmarks" / "results"
 EVALUATION = RESULTS / "learn.json"
-TRAINING = RESULTS / "learn_training.json"
-MODEL = RESULTS / "ppo_policy.pt"
 WORK = ROOT / "runs" / "learn"
+
+
+@dataclass(frozen=True)
+class Design:
+    """One design's training: where it writes (record, policy file, checkpoints), its rate."""
+
+    training: Path
+    model: Path
+    work: Path
+    learning_rate: float = 3e-4
+
+
+DESIGNS = {
+    "gaussian": Design(RESULTS / "learn_training.json", RESULTS / "ppo_policy.pt", WORK),
+    # 1e-3: at SB3's 3e-4 the softmax over 1,159 cells moved by an approximate KL of 2.5e-4 an
+    # update (PPO's clip is tuned for about 0.01) and stayed uniform for 15 updates.
+    "cells": Design(
+        RESULTS / "learn_cells_training.json",
+        RESULTS / "ppo_cells_policy.pt",
+        WORK / "cells",
+        learning_rate=1e-3,
+    ),
+}
+TRAINING, MODEL = DESIGNS["gaussian"].training, DESIGNS["gaussian"].model
 # The paper's prior and exploration and 16 mapping presses: checkpoints +8, +16 and +32 past the
 # 8 prior presses. Short episodes: more plates per 200,000 steps, and cheaper steps (fewer points).
 BUDGET = Budget(prior=8, exploration=16, mapping=16)
@@ -192,14 +216,89 @@ def load_policy(path: Path, sample: bool = True) -> LearnedPolicy:
     return LearnedPolicy(predict, EmbeddedBeadsEnv(budget=BUDGET).variance_high, sample, name)
 
 
+def cell_centres(workspace: Workspace, step_mm: float) -> np.ndarray:
+    """``(cells, 2)`` mm: each pooled cell's centre, the mean of the candidates it pools.
+
+    `features` pools the candidate grid by area (``INTER_AREA``), which is linear in what it
+    pools, so pooling the candidates' own coordinates gives each cell's centre exactly.
+    """
+    grid = workspace.grid(step_mm)
+    gx, gy = np.meshgrid(grid.xs, grid.ys)
+    return np.column_stack(
+        [cv2.resize(g, POOLED, interpolation=cv2.INTER_AREA).ravel() for g in (gx, gy)]
+    )
+
+
+class CellActions(gymnasium.ActionWrapper[dict[str, Any], np.int64, np.ndarray]):
+    """The env's press as a choice among the pooled cells (``--design cells``), row-major."""
+
+    def __init__(self, env: gymnasium.Env[dict[str, Any], np.ndarray]) -> None:
+        super().__init__(env)
+        base = env.unwrapped
+        assert isinstance(base, EmbeddedBeadsEnv)
+        self.workspace = base.workspace
+        self.centres = cell_centres(base.workspace, base.settings.candidate_step_mm)
+        self.action_space = spaces.Discrete(self.centres.shape[0])
+
+    def action(self, action: np.int64) -> np.ndarray:
+        """The env's action (in [-1, 1]) that presses at the cell's centre."""
+        unit = self.workspace.to_unit(self.centres[int(action)])[0]
+        return np.clip(2.0 * unit - 1.0, -1.0, 1.0)
+
+
+@dataclass
+class LearnedCells:
+    """A trained cell scorer as an `explore` policy: a cell drawn from its softmax, or its best.
+
+    ``ppo-cells`` draws the cell as it was trained (from the episode's policy generator);
+    ``ppo-cells-mode`` takes the highest score. The press goes to the cell's centre, as
+    `CellActions` sends it in training.
+
+    Attributes:
+        scores: ``features -> (cells,)`` the network's logits.
+        variance_high: The env's variance bound (the observation's scale).
+        sample: Draw the cell (else the best one).
+        name: Policy name in results.
+    """
+
+    scores: Callable[[dict[str, Any]], np.ndarray]
+    variance_high: float
+    sample: bool = True
+    name: str = "ppo-cells"
+    _rng: np.random.Generator | None = field(default=None, init=False, repr=False)
+
+    def reset(self, workspace: Workspace, n_prior: int, rng: np.random.Generator) -> None:
+        """Start an episode; ``rng`` draws the cells."""
+        self._rng = rng
+
+    def choose(self, state: PlanningState) -> tuple[float, float]:
+        """Return the next press (x, y) mm."""
+        logits = np.asarray(self.scores(state_features(state, self.variance_high)), np.float64)
+        if self.sample:
+            if self._rng is None:
+                raise RuntimeError("LearnedCells.choose called before reset")
+            weights = np.exp(logits - logits.max())
+            cell = int(self._rng.choice(logits.size, p=weights / weights.sum()))
+        else:
+            cell = int(np.argmax(logits))
+        x, y = cell_centres(state.workspace, state.candidates.step_mm)[cell]
+        return float(x), float(y)
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able description of the policy."""
+        return {"name": self.name, "class": type(self).__name__, "sample": self.sample}
+
+
 # ---------------------------------------------------------------------- training
 
 
-def make_env(seed: int) -> Callable[[], gymnasium.Env[Any, Any]]:
+def make_env(seed: int, design: str = "gaussian") -> Callable[[], gymnasium.Env[Any, Any]]:
     """A training env at the defaults, its plates drawn from ``seed``'s stream."""
 
     def build() -> gymnasium.Env[Any, Any]:
-        env = Features(EmbeddedBeadsEnv(budget=BUDGET))
+        env: gymnasium.Env[Any, Any] = Features(EmbeddedBeadsEnv(budget=BUDGET))
+        if design == "cells":
+            env = CellActions(env)
         env.reset(seed=seed)
         return env
 
@@ -212,11 +311,11 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _keep_model(path: Path, keep: bool = True) -> float:
-    """Copy a trained policy to MODEL (the one in git) if it is small enough; its size in MB."""
+def _keep_model(path: Path, keep: bool = True, model: Path = MODEL) -> float:
+    """Copy a trained policy to ``model`` (the one in git) if it is small enough; size in MB."""
     size_mb = path.stat().st_size / 2**20
     if keep and size_mb < MODEL_LIMIT_MB:
-        MODEL.write_bytes(path.read_bytes())
+        model.write_bytes(path.read_bytes())
     return size_mb
 
 
@@ -228,25 +327,35 @@ def train(args: argparse.Namespace) -> None:
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor, VecNormalize
 
     torch.set_num_threads(1)
-    WORK.mkdir(parents=True, exist_ok=True)
+    design = DESIGNS[args.design]
+    design.work.mkdir(parents=True, exist_ok=True)
     # spawn: the workers are this process's children, so their CPU time is counted at the end.
     venv = SubprocVecEnv(
-        [make_env(args.seed + 1000 * i) for i in range(args.envs)], start_method="spawn"
+        [make_env(args.seed + 1000 * i, args.design) for i in range(args.envs)],
+        start_method="spawn",
     )
     workers = [p.pid for p in venv.processes if p.pid is not None]
     # The rewards are drops of cross-entropy (a few 0.01 nats a press): scaled for the critic.
     env = VecNormalize(VecMonitor(venv), norm_obs=False, norm_reward=True, gamma=0.99)
+    if args.design == "cells":
+        from learn_cells import CellPolicy
+
+        policy: Any = CellPolicy
+        policy_kwargs: dict[str, Any] = {}
+    else:
+        policy = "MultiInputPolicy"
+        # Actions are clipped to the box: a start at sigma = 0.6 presses the rims less often.
+        policy_kwargs = {"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "log_std_init": -0.5}
     model = PPO(
-        "MultiInputPolicy",
+        policy,
         env,
         n_steps=args.n_steps,
         batch_size=256,
         n_epochs=5,
-        learning_rate=3e-4,
+        learning_rate=design.learning_rate,
         gamma=0.99,
         gae_lambda=0.95,
-        # Actions are clipped to the box: a start at sigma = 0.6 presses the rims less often.
-        policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "log_std_init": -0.5},
+        policy_kwargs=policy_kwargs,
         seed=args.seed,
         device="cpu",
         verbose=1,
@@ -282,19 +391,19 @@ def train(args: argparse.Namespace) -> None:
                 else math.nan,
             }
             progress.append(row)
-            (WORK / "progress.json").write_text(json.dumps(progress, indent=1) + "\n")
+            (design.work / "progress.json").write_text(json.dumps(progress, indent=1) + "\n")
             if steps - self.saved_at >= args.checkpoint_every:
-                model.policy.save(str(WORK / f"policy_{steps}.pt"))
+                model.policy.save(str(design.work / f"policy_{steps}.pt"))
                 self.saved_at = steps
 
     callback = Progress()
     model.learn(total_timesteps=args.steps, callback=callback)
     wall, learner_cpu = time.perf_counter() - start_wall, time.process_time() - start_cpu
     env_cpu = sum(_cpu_s(pid) for pid in workers)
-    path = WORK / "policy_final.pt"
+    path = design.work / "policy_final.pt"
     model.policy.save(str(path))
     env.close()
-    size_mb = _keep_model(path, keep=not args.smoke)
+    size_mb = _keep_model(path, keep=not args.smoke, model=design.model)
     report = {
         "commit": commit(),
         "machine": machine(),
@@ -302,6 +411,8 @@ def train(args: argparse.Namespace) -> None:
         "envs": args.envs,
         "n_steps": args.n_steps,
         "seed": args.seed,
+        "design": args.design,
+        "learning_rate": design.learning_rate,
         "budget": [BUDGET.prior, BUDGET.exploration, BUDGET.mapping],
         "wall_s": wall,
         "cpu_s_learner": learner_cpu,
@@ -317,7 +428,7 @@ def train(args: argparse.Namespace) -> None:
         "model_in_git": size_mb < MODEL_LIMIT_MB,
         "torch": torch.__version__,
     }
-    out = WORK / "training_smoke.json" if args.smoke else TRAINING
+    out = design.work / "training_smoke.json" if args.smoke else design.training
     out.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
     print(
         f"{model.num_timesteps} steps in {wall:.0f} s ({model.num_timesteps / wall:.1f} steps/s); "
@@ -339,10 +450,18 @@ def plates(sets: Sequence[str]) -> dict[str, dict[str, BeadConfiguration]]:
     return chosen
 
 
-def policy_named(name: str, model: Path) -> tuple[Policy, EmbeddedBeadsEnv]:
+def policy_named(
+    name: str, model: Path, cells_model: Path = DESIGNS["cells"].model
+) -> tuple[Policy, EmbeddedBeadsEnv]:
     """The policy ``name`` and an env at the defaults with the settings it runs with."""
     if name in ("ppo", "ppo-mean"):
         return load_policy(model, sample=name == "ppo"), EmbeddedBeadsEnv(budget=BUDGET)
+    if name in ("ppo-cells", "ppo-cells-mode"):
+        from learn_cells import load_scores
+
+        env = EmbeddedBeadsEnv(budget=BUDGET)
+        sample = name == "ppo-cells"
+        return LearnedCells(load_scores(str(cells_model)), env.variance_high, sample, name), env
     spec = PolicySpec(name)
     env = EmbeddedBeadsEnv(budget=BUDGET)
     return spec.build(), EmbeddedBeadsEnv(budget=BUDGET, settings=spec.settings(env.settings))
@@ -394,7 +513,7 @@ def evaluate(args: argparse.Namespace) -> None:
     if args.store_as and len(names) != 1:
         raise SystemExit("--store-as names one policy's results: give one policy")
     for name in names:
-        policy, env = policy_named(name, model)
+        policy, env = policy_named(name, model, Path(args.cells_model))
         stored = args.store_as or name
         episodes = dict(done.get("episodes", {}).get(stored, {}))
         start, cpu = time.perf_counter(), time.process_time()
@@ -407,7 +526,9 @@ def evaluate(args: argparse.Namespace) -> None:
             extra = {
                 "commit": commit(),
                 "machine": machine(),
-                "model": str(model) if name.startswith("ppo") else None,
+                "model": (str(Path(args.cells_model)) if "cells" in name else str(model))
+                if name.startswith("ppo")
+                else None,
                 "wall_s": time.perf_counter() - start,
                 "cpu_s": time.process_time() - cpu,
                 "load_average_end": os.getloadavg(),
@@ -545,6 +666,19 @@ def tables(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def training_line(design: str, run: dict[str, Any]) -> str:
+    """A sentence on one design's training: steps, wall clock, CPU, the policy file."""
+    stop = run.get("stopped_at_checkpoint")
+    return (
+        f" Training ({design}): {run['steps']:,} steps"
+        + (f" (stopped at a checkpoint, of {run['steps_target']:,})" if stop else "")
+        + f" in {run['wall_s'] / 60:.0f} min over {run['envs']} env processes "
+        f"({run['steps'] / run['wall_s']:.1f} steps/s), CPU {run['cpu_s_envs'] / 60:.0f} min "
+        f"in the envs and {run['cpu_s_learner'] / 60:.1f} min in the learner; policy file "
+        f"{run['model_mb']:.2f} MB."
+    )
+
+
 def report_command(args: argparse.Namespace) -> None:
     """Print the tables and write them into BENCHMARKS.md's generated block."""
     report = json.loads(EVALUATION.read_text())
@@ -555,17 +689,9 @@ def report_command(args: argparse.Namespace) -> None:
         "(fast reward, staged refit, computed relief; `search-footprint` with its fixes), "
         "through `PolicyAgent`; pairs are plate x seed (seeds 0-2), Wilcoxon signed-rank."
     )
-    if TRAINING.is_file():
-        run = json.loads(TRAINING.read_text())
-        stop = run.get("stopped_at_checkpoint")
-        head += (
-            f" Training: {run['steps']:,} steps"
-            + (f" (stopped at a checkpoint, of {run['steps_target']:,})" if stop else "")
-            + f" in {run['wall_s'] / 60:.0f} min over {run['envs']} env processes "
-            f"({run['steps'] / run['wall_s']:.1f} steps/s), CPU {run['cpu_s_envs'] / 60:.0f} min "
-            f"in the envs and {run['cpu_s_learner'] / 60:.1f} min in the learner; policy file "
-            f"{run['model_mb']:.2f} MB."
-        )
+    for name, design in DESIGNS.items():
+        if design.training.is_file():
+            head += training_line(name, json.loads(design.training.read_text()))
     print(head + "\n" + body)
     if not args.no_write:
         write_generated(ROOT / "BENCHMARKS.md", head + "\n" + body, "benchmarks/learn.py")
@@ -575,6 +701,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     learn = commands.add_parser("train", help="train PPO in the vector env")
+    learn.add_argument("--design", choices=sorted(DESIGNS), default="gaussian", help="the action")
     learn.add_argument("--steps", type=int, default=200_000, help="env steps (default 200000)")
     learn.add_argument("--envs", type=int, default=2, help="env processes (default 2)")
     learn.add_argument("--n-steps", type=int, default=1024, help="steps per env per rollout")
@@ -589,6 +716,11 @@ def main() -> None:
         "--model",
         default=str(MODEL if MODEL.is_file() else WORK / "policy_final.pt"),
         help="the policy file of ppo (default: results/ppo_policy.pt, else runs/learn's final)",
+    )
+    judge.add_argument(
+        "--cells-model",
+        default=str(DESIGNS["cells"].model),
+        help="the policy file of ppo-cells (default: results/ppo_cells_policy.pt)",
     )
     stop = commands.add_parser("stopped", help="a training stopped at a checkpoint: its record")
     stop.add_argument("--checkpoint", type=int, required=True, help="the checkpoint's steps")

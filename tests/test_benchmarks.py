@@ -15,6 +15,8 @@ import pytest
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 SCRIPTS = sorted(p.stem for p in BENCHMARKS.glob("*.py"))
+# Modules the scripts import, not scripts: no main; learn_cells needs the learn extra (torch).
+LIBRARIES = {"common": None, "learn_cells": "torch"}
 
 
 def _load(name: str, monkeypatch: pytest.MonkeyPatch):
@@ -28,8 +30,10 @@ def _load(name: str, monkeypatch: pytest.MonkeyPatch):
 
 @pytest.mark.parametrize("name", SCRIPTS)
 def test_every_script_imports(name, monkeypatch):
+    if LIBRARIES.get(name):
+        pytest.importorskip(LIBRARIES[name])
     module = _load(name, monkeypatch)
-    assert name == "common" or callable(module.main)
+    assert name in LIBRARIES or callable(module.main)
 
 
 SMALL_SENSOR = {"image_px": 128, "mm_per_px": 0.275, "contact_px": 64}
@@ -80,22 +84,27 @@ def test_learned_policy_presses_at_its_action_and_samples_from_the_episode_seed(
     assert np.all(np.abs(spread - 0.3) < 0.12)  # std 0.3 around the mean, few clipped
 
 
-def test_learn_loads_a_trained_network_and_acts_as_sb3_does(monkeypatch, tmp_path):
-    pytest.importorskip("stable_baselines3")  # the learn extra (torch): not in CI
+def _tiny_ppo(policy, env):
+    """PPO on one env with rollouts of 8 steps: enough to update every weight once."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    learn = _load("learn", monkeypatch)
-    wrapped = learn.Features(_learning_env(learn))
-    model = PPO(
-        "MultiInputPolicy",
-        DummyVecEnv([lambda: wrapped]),
+    return PPO(
+        policy,
+        DummyVecEnv([lambda: env]),
         n_steps=8,
         batch_size=8,
         n_epochs=1,
         seed=0,
         device="cpu",
     )
+
+
+def test_learn_loads_a_trained_network_and_acts_as_sb3_does(monkeypatch, tmp_path):
+    pytest.importorskip("stable_baselines3")  # the learn extra (torch): not in CI
+    learn = _load("learn", monkeypatch)
+    wrapped = learn.Features(_learning_env(learn))
+    model = _tiny_ppo("MultiInputPolicy", wrapped)
     model.learn(total_timesteps=8)
     path = tmp_path / "policy.pt"
     model.policy.save(str(path))
@@ -109,6 +118,77 @@ def test_learn_loads_a_trained_network_and_acts_as_sb3_does(monkeypatch, tmp_pat
         np.testing.assert_allclose(
             (x, y), wrapped.unwrapped.workspace.from_unit(unit.reshape(1, 2))[0], atol=1e-5
         )
+        obs, *_ = wrapped.step(action)
+
+
+def test_a_cell_action_presses_where_the_pooled_maps_put_that_cell(monkeypatch):
+    """The cell a scorer reads is the cell pressed: pooling a map of x (or y) gives the centre."""
+    learn = _load("learn", monkeypatch)
+    base = _learning_env(learn)
+    env = learn.CellActions(learn.Features(base))
+    centres = env.centres
+    grid = base.workspace.grid(base.settings.candidate_step_mm)
+    gx, gy = np.meshgrid(grid.xs, grid.ys)
+    for axis, coords in ((0, gx), (1, gy)):
+        lo, span = coords.min(), np.ptp(coords)
+        pooled = learn.features((coords - lo) / span, np.zeros_like(coords), 0, np.zeros(2), 1.0)
+        np.testing.assert_allclose(
+            pooled["probability"].ravel(), (centres[:, axis] - lo) / span, atol=1e-6
+        )
+    assert env.action_space.n == 19 * 61 == centres.shape[0]
+    env.reset(seed=2)
+    for cell in (0, 60, 61 * 9 + 30, 19 * 61 - 1):
+        env.step(np.int64(cell))
+        np.testing.assert_allclose(base.episode.presses[-1], centres[cell], atol=1e-9)
+
+
+def test_learned_cells_press_their_best_cell_or_draw_from_the_episode_seed(monkeypatch):
+    from palpate.sim.agent import run_policy
+
+    learn = _load("learn", monkeypatch)
+    env = _learning_env(learn)
+    cells = 19 * 61
+    best = np.full(cells, -50.0)
+    best[61 * 4 + 7] = 0.0
+    mode = learn.LearnedCells(lambda obs: best, env.variance_high, sample=False)
+    centres = learn.cell_centres(env.workspace, env.settings.candidate_step_mm)
+    rollout = run_policy(env, mode, seed=1)
+    np.testing.assert_allclose(
+        rollout.presses, np.tile(centres[61 * 4 + 7], (len(rollout.presses), 1))
+    )
+    two = np.full(cells, -50.0)
+    two[[5, 900]] = 0.0  # an even draw between two cells
+    drawn = [
+        run_policy(env, learn.LearnedCells(lambda obs: two, 400.0), seed=s).presses
+        for s in (2, 2, 3)
+    ]
+    np.testing.assert_array_equal(drawn[0], drawn[1])
+    assert not np.array_equal(drawn[0], drawn[2])
+    at_first = np.all(np.isclose(drawn[0], centres[5]), axis=1)
+    assert np.all(at_first | np.all(np.isclose(drawn[0], centres[900]), axis=1))
+    assert 0.2 < at_first.mean() < 0.8
+
+
+def test_learn_loads_a_trained_cell_scorer_and_acts_as_sb3_does(monkeypatch, tmp_path):
+    pytest.importorskip("stable_baselines3")  # the learn extra (torch): not in CI
+    learn = _load("learn", monkeypatch)
+    cells = _load("learn_cells", monkeypatch)
+    wrapped = learn.CellActions(learn.Features(_learning_env(learn)))
+    model = _tiny_ppo(cells.CellPolicy, wrapped)
+    assert isinstance(model.policy.action_net, cells.nn.Identity)
+    first = model.policy.features_extractor.score.weight.detach().clone()
+    model.learn(total_timesteps=8)
+    assert not np.array_equal(
+        first.numpy(), model.policy.features_extractor.score.weight.detach().numpy()
+    )
+    path = tmp_path / "cells.pt"
+    model.policy.save(str(path))
+    policy = learn.LearnedCells(cells.load_scores(str(path)), 400.0, sample=False)
+    obs, _ = wrapped.reset(seed=3)
+    for _ in range(3):
+        action, _ = model.predict(obs, deterministic=True)
+        x, y = policy.choose(wrapped.unwrapped.planning_state)
+        np.testing.assert_allclose((x, y), wrapped.centres[int(action)], atol=1e-9)
         obs, *_ = wrapped.step(action)
 
 
