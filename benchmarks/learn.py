@@ -153,8 +153,29 @@ def state_features(state: PlanningState, variance_high: float) -> dict[str, Any]
     )
 
 
+class _Sampled:
+    """What both learned policies share: the episode's generator, and their description."""
+
+    name: str
+    sample: bool
+    _rng: np.random.Generator | None
+
+    def reset(self, workspace: Workspace, n_prior: int, rng: np.random.Generator) -> None:
+        """Start an episode; ``rng`` draws the sampled actions."""
+        self._rng = rng
+
+    def _generator(self) -> np.random.Generator:
+        if self._rng is None:
+            raise RuntimeError(f"{type(self).__name__}.choose called before reset")
+        return self._rng
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able description of the policy."""
+        return {"name": self.name, "class": type(self).__name__, "sample": self.sample}
+
+
 @dataclass
-class LearnedPolicy:
+class LearnedPolicy(_Sampled):
     """A trained network as an `explore` policy: its Gaussian action, sampled or at its mean.
 
     PPO learns a Gaussian policy, so ``ppo`` samples it as it was trained (from the episode's
@@ -174,27 +195,16 @@ class LearnedPolicy:
     name: str = "ppo"
     _rng: np.random.Generator | None = field(default=None, init=False, repr=False)
 
-    def reset(self, workspace: Workspace, n_prior: int, rng: np.random.Generator) -> None:
-        """Start an episode; ``rng`` draws the sampled actions."""
-        self._rng = rng
-
     def choose(self, state: PlanningState) -> tuple[float, float]:
         """Return the next press (x, y) mm."""
         mean, std = self.predict(state_features(state, self.variance_high))
         action = np.asarray(mean, dtype=np.float64).reshape(2)
         if self.sample:
-            if self._rng is None:
-                raise RuntimeError("LearnedPolicy.choose called before reset")
-            action = action + np.asarray(std, dtype=np.float64).reshape(2) * self._rng.normal(
-                size=2
-            )
+            noise = self._generator().normal(size=2)
+            action = action + np.asarray(std, dtype=np.float64).reshape(2) * noise
         unit = (np.clip(action, -1.0, 1.0) + 1.0) / 2.0
         x, y = state.workspace.from_unit(unit.reshape(1, 2))[0]
         return float(x), float(y)
-
-    def describe(self) -> dict[str, Any]:
-        """A JSON-able description of the policy."""
-        return {"name": self.name, "class": type(self).__name__, "sample": self.sample}
 
 
 def load_policy(path: Path, sample: bool = True) -> LearnedPolicy:
@@ -247,7 +257,7 @@ class CellActions(gymnasium.ActionWrapper[dict[str, Any], np.int64, np.ndarray])
 
 
 @dataclass
-class LearnedCells:
+class LearnedCells(_Sampled):
     """A trained cell scorer as an `explore` policy: a cell drawn from its softmax, or its best.
 
     ``ppo-cells`` draws the cell as it was trained (from the episode's policy generator);
@@ -266,27 +276,25 @@ class LearnedCells:
     sample: bool = True
     name: str = "ppo-cells"
     _rng: np.random.Generator | None = field(default=None, init=False, repr=False)
+    _centres: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def reset(self, workspace: Workspace, n_prior: int, rng: np.random.Generator) -> None:
         """Start an episode; ``rng`` draws the cells."""
-        self._rng = rng
+        super().reset(workspace, n_prior, rng)
+        self._centres = None  # the episode's candidate grid is known at its first choice
 
     def choose(self, state: PlanningState) -> tuple[float, float]:
         """Return the next press (x, y) mm."""
         logits = np.asarray(self.scores(state_features(state, self.variance_high)), np.float64)
         if self.sample:
-            if self._rng is None:
-                raise RuntimeError("LearnedCells.choose called before reset")
             weights = np.exp(logits - logits.max())
-            cell = int(self._rng.choice(logits.size, p=weights / weights.sum()))
+            cell = int(self._generator().choice(logits.size, p=weights / weights.sum()))
         else:
             cell = int(np.argmax(logits))
-        x, y = cell_centres(state.workspace, state.candidates.step_mm)[cell]
+        if self._centres is None:
+            self._centres = cell_centres(state.workspace, state.candidates.step_mm)
+        x, y = self._centres[cell]
         return float(x), float(y)
-
-    def describe(self) -> dict[str, Any]:
-        """A JSON-able description of the policy."""
-        return {"name": self.name, "class": type(self).__name__, "sample": self.sample}
 
 
 # ---------------------------------------------------------------------- training
@@ -512,8 +520,11 @@ def evaluate(args: argparse.Namespace) -> None:
     names = args.policies.split(",")
     if args.store_as and len(names) != 1:
         raise SystemExit("--store-as names one policy's results: give one policy")
+    cells_model = Path(args.cells_model)
+    files = {"ppo": str(model), "ppo-mean": str(model)}
+    files |= {"ppo-cells": str(cells_model), "ppo-cells-mode": str(cells_model)}
     for name in names:
-        policy, env = policy_named(name, model, Path(args.cells_model))
+        policy, env = policy_named(name, model, cells_model)
         stored = args.store_as or name
         episodes = dict(done.get("episodes", {}).get(stored, {}))
         start, cpu = time.perf_counter(), time.process_time()
@@ -526,9 +537,7 @@ def evaluate(args: argparse.Namespace) -> None:
             extra = {
                 "commit": commit(),
                 "machine": machine(),
-                "model": (str(Path(args.cells_model)) if "cells" in name else str(model))
-                if name.startswith("ppo")
-                else None,
+                "model": files.get(name),
                 "wall_s": time.perf_counter() - start,
                 "cpu_s": time.process_time() - cpu,
                 "load_average_end": os.getloadavg(),
