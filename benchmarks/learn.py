@@ -8,8 +8,8 @@ and the leaderboard's best (``search-footprint``) through `PolicyAgent` on the b
 third held-out plates (the same plates, seeds and metrics for all); ``report`` writes the
 tables, the paired test of AP at +16 and BENCHMARKS.md's block. Needs the ``learn`` extra.
 
-    python benchmarks/learn.py train [--design gaussian|cells] [--steps 200000] [--envs 2]
-    python benchmarks/learn.py evaluate [--policies ppo,ppo-mean,ppo-cells,random,...]
+    python benchmarks/learn.py train [--design gaussian|cells|cells-ap] [--steps 200000]
+    python benchmarks/learn.py evaluate [--policies ppo,ppo-cells-ap,random,...] [--model D=P]
     python benchmarks/learn.py report
 """
 
@@ -49,24 +49,54 @@ WORK = ROOT / "runs" / "learn"
 
 @dataclass(frozen=True)
 class Design:
-    """One design's training: where it writes (record, policy file, checkpoints), its rate."""
+    """One design's training: its action, its reward, its rate, and where it writes.
+
+    Attributes:
+        training: The training record (JSON).
+        model: The policy file kept in git.
+        work: Checkpoints and progress.
+        policy: The name of its sampled policy; the other one presses the mean (Gaussian,
+            ``-mean``) or the best cell (``-mode``).
+        cells: The press is a choice among the pooled cells (`CellActions`, `learn_cells`).
+        reward: The env's ``reward`` (`EmbeddedBeadsEnv`).
+        learning_rate: PPO's.
+    """
 
     training: Path
     model: Path
     work: Path
+    policy: str
+    cells: bool = False
+    reward: str = "cross_entropy"
     learning_rate: float = 3e-4
+
+    @property
+    def policies(self) -> tuple[str, str]:
+        """Its policies' names: sampled, then deterministic."""
+        return self.policy, self.policy + ("-mode" if self.cells else "-mean")
+
+
+def _cells(name: str, reward: str) -> Design:
+    # 1e-3: at SB3's 3e-4 the softmax over 1,159 cells moved by an approximate KL of 2.5e-4 an
+    # update (PPO's clip is tuned for about 0.01) and stayed uniform for 15 updates.
+    stem = name.replace("-", "_")
+    return Design(
+        RESULTS / f"learn_{stem}_training.json",
+        RESULTS / f"ppo_{stem}_policy.pt",
+        WORK / name,
+        f"ppo-{name}",
+        cells=True,
+        reward=reward,
+        learning_rate=1e-3,
+    )
 
 
 DESIGNS = {
-    "gaussian": Design(RESULTS / "learn_training.json", RESULTS / "ppo_policy.pt", WORK),
-    # 1e-3: at SB3's 3e-4 the softmax over 1,159 cells moved by an approximate KL of 2.5e-4 an
-    # update (PPO's clip is tuned for about 0.01) and stayed uniform for 15 updates.
-    "cells": Design(
-        RESULTS / "learn_cells_training.json",
-        RESULTS / "ppo_cells_policy.pt",
-        WORK / "cells",
-        learning_rate=1e-3,
-    ),
+    "gaussian": Design(RESULTS / "learn_training.json", RESULTS / "ppo_policy.pt", WORK, "ppo"),
+    "cells": _cells("cells", "cross_entropy"),
+    # The leaderboard's own metric as the reward: the cross-entropy drop taught the cells to
+    # clear empty ground at the rim (BENCHMARKS.md, section 3).
+    "cells-ap": _cells("cells-ap", "average_precision"),
 }
 TRAINING, MODEL = DESIGNS["gaussian"].training, DESIGNS["gaussian"].model
 # The paper's prior and exploration and 16 mapping presses: checkpoints +8, +16 and +32 past the
@@ -301,11 +331,13 @@ class LearnedCells(_Sampled):
 
 
 def make_env(seed: int, design: str = "gaussian") -> Callable[[], gymnasium.Env[Any, Any]]:
-    """A training env at the defaults, its plates drawn from ``seed``'s stream."""
+    """A training env at the defaults with the design's reward; plates from ``seed``'s stream."""
+    chosen = DESIGNS[design]
 
     def build() -> gymnasium.Env[Any, Any]:
-        env: gymnasium.Env[Any, Any] = Features(EmbeddedBeadsEnv(budget=BUDGET))
-        if design == "cells":
+        base = EmbeddedBeadsEnv(budget=BUDGET, reward=chosen.reward)
+        env: gymnasium.Env[Any, Any] = Features(base)
+        if chosen.cells:
             env = CellActions(env)
         env.reset(seed=seed)
         return env
@@ -343,9 +375,10 @@ def train(args: argparse.Namespace) -> None:
         start_method="spawn",
     )
     workers = [p.pid for p in venv.processes if p.pid is not None]
-    # The rewards are drops of cross-entropy (a few 0.01 nats a press): scaled for the critic.
+    # The rewards are drops of cross-entropy (a few 0.01 nats a press) or rises of AP (a few
+    # 0.01): scaled for the critic.
     env = VecNormalize(VecMonitor(venv), norm_obs=False, norm_reward=True, gamma=0.99)
-    if args.design == "cells":
+    if design.cells:
         from learn_cells import CellPolicy
 
         policy: Any = CellPolicy
@@ -420,6 +453,7 @@ def train(args: argparse.Namespace) -> None:
         "n_steps": args.n_steps,
         "seed": args.seed,
         "design": args.design,
+        "reward": design.reward,
         "learning_rate": design.learning_rate,
         "budget": [BUDGET.prior, BUDGET.exploration, BUDGET.mapping],
         "wall_s": wall,
@@ -458,18 +492,27 @@ def plates(sets: Sequence[str]) -> dict[str, dict[str, BeadConfiguration]]:
     return chosen
 
 
-def policy_named(
-    name: str, model: Path, cells_model: Path = DESIGNS["cells"].model
-) -> tuple[Policy, EmbeddedBeadsEnv]:
-    """The policy ``name`` and an env at the defaults with the settings it runs with."""
-    if name in ("ppo", "ppo-mean"):
-        return load_policy(model, sample=name == "ppo"), EmbeddedBeadsEnv(budget=BUDGET)
-    if name in ("ppo-cells", "ppo-cells-mode"):
+def learned_design(name: str) -> str | None:
+    """The design whose policy ``name`` is, or None (a policy of the catalog)."""
+    return next((key for key, design in DESIGNS.items() if name in design.policies), None)
+
+
+def policy_named(name: str, model: Path | None = None) -> tuple[Policy, EmbeddedBeadsEnv]:
+    """The policy ``name`` and an env at the defaults with the settings it runs with.
+
+    ``model`` is a learned policy's file (None: its design's file in results/).
+    """
+    key = learned_design(name)
+    if key is not None:
+        design = DESIGNS[key]
+        path = str(model or design.model)
+        sample = name == design.policy
+        env = EmbeddedBeadsEnv(budget=BUDGET)
+        if not design.cells:
+            return load_policy(Path(path), sample=sample), env
         from learn_cells import load_scores
 
-        env = EmbeddedBeadsEnv(budget=BUDGET)
-        sample = name == "ppo-cells"
-        return LearnedCells(load_scores(str(cells_model)), env.variance_high, sample, name), env
+        return LearnedCells(load_scores(path), env.variance_high, sample, name), env
     spec = PolicySpec(name)
     env = EmbeddedBeadsEnv(budget=BUDGET)
     return spec.build(), EmbeddedBeadsEnv(budget=BUDGET, settings=spec.settings(env.settings))
@@ -516,15 +559,19 @@ def evaluate(args: argparse.Namespace) -> None:
     """Run the policies on the plates and seeds; merge the episodes into learn.json."""
     done = json.loads(EVALUATION.read_text()) if EVALUATION.is_file() else {}
     chosen = plates(args.sets.split(","))
-    model = Path(args.model)
     names = args.policies.split(",")
     if args.store_as and len(names) != 1:
         raise SystemExit("--store-as names one policy's results: give one policy")
-    cells_model = Path(args.cells_model)
-    files = {"ppo": str(model), "ppo-mean": str(model)}
-    files |= {"ppo-cells": str(cells_model), "ppo-cells-mode": str(cells_model)}
+    chosen_files = dict(item.split("=", 1) for item in args.model)
+    unknown = sorted(set(chosen_files) - set(DESIGNS))
+    if unknown:
+        raise SystemExit(f"--model names designs {sorted(DESIGNS)}, got {unknown}")
+    files = {key: Path(chosen_files.get(key, design.model)) for key, design in DESIGNS.items()}
+    if "gaussian" not in chosen_files and not files["gaussian"].is_file():
+        files["gaussian"] = WORK / "policy_final.pt"
     for name in names:
-        policy, env = policy_named(name, model, cells_model)
+        key = learned_design(name)
+        policy, env = policy_named(name, None if key is None else files[key])
         stored = args.store_as or name
         episodes = dict(done.get("episodes", {}).get(stored, {}))
         start, cpu = time.perf_counter(), time.process_time()
@@ -537,7 +584,7 @@ def evaluate(args: argparse.Namespace) -> None:
             extra = {
                 "commit": commit(),
                 "machine": machine(),
-                "model": files.get(name),
+                "model": None if key is None else str(files[key]),
                 "wall_s": time.perf_counter() - start,
                 "cpu_s": time.process_time() - cpu,
                 "load_average_end": os.getloadavg(),
@@ -723,13 +770,11 @@ def main() -> None:
     judge.add_argument("--seeds", type=int, default=3, help="seeds 0 .. n-1 (default 3)")
     judge.add_argument(
         "--model",
-        default=str(MODEL if MODEL.is_file() else WORK / "policy_final.pt"),
-        help="the policy file of ppo (default: results/ppo_policy.pt, else runs/learn's final)",
-    )
-    judge.add_argument(
-        "--cells-model",
-        default=str(DESIGNS["cells"].model),
-        help="the policy file of ppo-cells (default: results/ppo_cells_policy.pt)",
+        action="append",
+        default=[],
+        metavar="DESIGN=PATH",
+        help="a design's policy file (default: its file in results/; for gaussian, else "
+        "runs/learn's final)",
     )
     stop = commands.add_parser("stopped", help="a training stopped at a checkpoint: its record")
     stop.add_argument("--checkpoint", type=int, required=True, help="the checkpoint's steps")

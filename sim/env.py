@@ -25,7 +25,7 @@ from threadpoolctl import ThreadpoolController
 from palpate.explore.episode import Episode
 from palpate.explore.errors import ConfigurationError, PalpateError, WorkspaceError
 from palpate.explore.method.gp import GPParams, probit_average
-from palpate.explore.method.metrics import cross_entropy
+from palpate.explore.method.metrics import average_precision, cross_entropy
 from palpate.explore.method.perception import deformation
 from palpate.explore.method.policies import PlanningState
 from palpate.explore.method.settings import Budget, EpisodeSettings
@@ -45,6 +45,7 @@ __all__ = [
     "LEARNING_REFIT_EVERY",
     "LEARNING_SENSOR",
     "LEARNING_SETTINGS",
+    "REWARDS",
     "ActionError",
     "EmbeddedBeadsEnv",
     "EnvStateError",
@@ -63,6 +64,9 @@ _GENERATOR_OPTIONS = tuple(
     name for name in inspect.signature(generate).parameters if name not in ("rng", "plate")
 )
 _RESET_OPTIONS = ("configuration",)
+# What a step's reward is the gain of: the map's negated cross-entropy (the default), or its
+# average precision (what the leaderboard ranks policies by).
+REWARDS = ("cross_entropy", "average_precision")
 # The env's defaults are for learning (docs/gymnasium.md): theta refitted at every 8th press, a
 # cadence chosen from benchmarks/refit_cadence.py (how far the reward moves against the full
 # refit's), and the relief computed from the holes' circles and the beads' spheres rather than
@@ -111,11 +115,14 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
     Reward: the drop of the cross-entropy of the probability map against the ``mask`` of the
     ground truth, minus ``travel_cost_per_mm`` times the travel from the previous press. Without
     travel cost an episode's rewards sum to the no-data map's cross-entropy (ln 2 with the
-    paper's zero prior mean) minus the final one. ``info`` holds the step's ``metrics``, the
-    press's ``phase`` and the ``next_phase`` (None at the end). With ``reward_grid=
-    "candidates"`` (the default) the cross-entropy is taken on the 2.5 mm candidate grid, from
-    the maps the observation needs anyway, and ``metrics`` holds only that cross-entropy,
-    travel and rig time; with ``"metric"`` (``paper=True``) it is taken on the 0.5 mm metric
+    paper's zero prior mean) minus the final one. With ``reward="average_precision"`` it is the
+    rise of the map's average precision against the mask instead (the episode's rewards sum to
+    the final AP less the no-data map's, the base rate; 0 on a plate without beads, where AP is
+    undefined). ``info`` holds the step's ``metrics``, the press's ``phase`` and the
+    ``next_phase`` (None at the end). With ``reward_grid="candidates"`` (the default) the
+    reward is taken on the 2.5 mm candidate grid, from the maps the observation needs anyway,
+    and ``metrics`` holds only the cross-entropy (and the AP, with that reward), travel and rig
+    time; with ``"metric"`` (``paper=True``) it is taken on the 0.5 mm metric
     grid and ``metrics`` holds every metric (see `explore.method.metrics.evaluate_maps`, plus
     ``travel_mm`` and ``rig_time_s``), as `run_episode` records them.
 
@@ -158,6 +165,8 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         reward_grid: ``"candidates"`` (the 2.5 mm candidate grid, the cross-entropy only: many
             times faster) or ``"metric"`` (the 0.5 mm grid, every metric each step); None is
             ``"candidates"``, or ``"metric"`` with ``paper``.
+        reward: What the reward is the gain of: ``"cross_entropy"`` (its drop) or
+            ``"average_precision"`` (its rise), on ``reward_grid``.
         paper: Make the paper's settings the defaults of ``sensor``, ``settings`` and
             ``reward_grid`` instead of the learning ones.
 
@@ -183,6 +192,7 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         render_mode: str | None = None,
         reward_grid: str | None = None,
         paper: bool = False,
+        reward: str = "cross_entropy",
     ) -> None:
         if not isinstance(paper, bool):
             raise ConfigurationError(f"paper must be True or False, got {paper!r}", key="paper")
@@ -203,6 +213,11 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
                 f"reward_grid must be metric or candidates, got {reward_grid!r}", key="reward_grid"
             )
         self.reward_grid = reward_grid
+        if reward not in REWARDS:
+            raise ConfigurationError(
+                f"reward must be one of {list(REWARDS)}, got {reward!r}", key="reward"
+            )
+        self.reward = reward
         self._coarse: GroundTruth | None = None
         self.travel_cost_per_mm = _check_travel_cost(travel_cost_per_mm)
         self.deformation_px = _check_deformation_px(deformation_px, self.sensor)
@@ -232,7 +247,7 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         self._device: DenseTact | None = None
         self._episode: Episode | None = None
         self._episode_seed: int | None = None
-        self._ce = math.log(2.0)
+        self._score = -math.log(2.0)
         self._deformation = np.zeros((self.sensor.image_px,) * 2, dtype=np.float32)
         self._depth = self._rest_depth()
         self._position = np.zeros(2)
@@ -325,7 +340,7 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         if self.reward_grid == "candidates":
             self._coarse = rig.ground_truth(self.workspace.grid(self.settings.candidate_step_mm))
         metrics = self._measure()
-        self._ce = metrics[f"ce_{self.mask}"]
+        self._score = self._scored(metrics)
         self._deformation = np.zeros((self.sensor.image_px,) * 2, dtype=np.float32)
         self._depth = self._rest_depth()
         self._position = np.zeros(2)
@@ -365,11 +380,11 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         x, y = (float(v) for v in self.workspace.from_unit((unit + 1.0) / 2.0)[0])
         fast = self.reward_grid == "candidates"
         step = episode.press(self.rig, x, y, measure=not fast)
-        metrics = self._measure() if fast else step.record.metrics
-        assert metrics is not None and step.touch is not None and step.perception is not None
-        ce = metrics[f"ce_{self.mask}"]
-        reward = (self._ce - ce) - self.travel_cost_per_mm * step.leg_mm
-        self._ce = ce
+        metrics = self._measure() if fast else self._with_ap(step.record.metrics)
+        assert step.touch is not None and step.perception is not None
+        score = self._scored(metrics)
+        reward = (score - self._score) - self.travel_cost_per_mm * step.leg_mm
+        self._score = score
         self._deformation = deformation(step.touch, eps_mm=0.0)
         self._depth = step.touch.depth
         self._position = unit.copy()
@@ -484,6 +499,26 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             self._device.close()
         self._device = None
 
+    def _scored(self, metrics: Mapping[str, float]) -> float:
+        """What the reward is the gain of, from a step's metrics (higher is better)."""
+        if self.reward == "cross_entropy":
+            return -metrics[f"ce_{self.mask}"]
+        ap = metrics[f"ap_{self.mask}"]
+        return 0.0 if math.isnan(ap) else ap  # no beads: nothing to rank, nothing to gain
+
+    def _with_ap(self, metrics: dict[str, float] | None) -> dict[str, float]:
+        """A step's metric-grid metrics, with its AP if the reward needs it and they lack it.
+
+        Between checkpoints `Episode.measure` leaves the ranking metrics out (the costly sort).
+        """
+        assert metrics is not None  # the episode was given the rig's ground truth
+        key = f"ap_{self.mask}"
+        if self.reward != "average_precision" or key in metrics:
+            return metrics
+        truth = self.episode.truth
+        assert truth is not None
+        return metrics | {key: average_precision(self.episode.maps()[0], truth.mask(self.mask))}
+
     def _measure(self) -> dict[str, float]:
         """The metrics of the current maps: all of them, or the fast reward's (candidate grid)."""
         episode = self.episode
@@ -492,12 +527,11 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             assert metrics is not None  # the episode was given the rig's ground truth
             return metrics
         mean, var = self._candidate_latent()
-        ce = cross_entropy(probit_average(mean, var), self._coarse.mask(self.mask))
-        return {
-            f"ce_{self.mask}": ce,
-            "travel_mm": episode.travel_mm,
-            "rig_time_s": episode.rig_time_s,
-        }
+        probability, mask = probit_average(mean, var), self._coarse.mask(self.mask)
+        metrics = {f"ce_{self.mask}": cross_entropy(probability, mask)}
+        if self.reward == "average_precision":
+            metrics[f"ap_{self.mask}"] = average_precision(probability, mask)
+        return metrics | {"travel_mm": episode.travel_mm, "rig_time_s": episode.rig_time_s}
 
     def _candidate_latent(self) -> tuple[np.ndarray, np.ndarray]:
         """Latent maps on the candidate grid (cached in the planning state for the policy)."""

@@ -169,6 +169,22 @@ def test_learned_cells_press_their_best_cell_or_draw_from_the_episode_seed(monke
     assert 0.2 < at_first.mean() < 0.8
 
 
+def test_each_learned_design_trains_on_its_reward_and_names_its_policies(monkeypatch):
+    learn = _load("learn", monkeypatch)
+    names = [name for design in learn.DESIGNS.values() for name in design.policies]
+    assert len(set(names)) == len(names)  # a policy name finds its design, and one only
+    for key, design in learn.DESIGNS.items():
+        assert all(learn.learned_design(name) == key for name in design.policies)
+    assert learn.learned_design("random") is None
+    assert learn.DESIGNS["cells-ap"].policies == ("ppo-cells-ap", "ppo-cells-ap-mode")
+    files = [(d.training, d.model, d.work) for d in learn.DESIGNS.values()]
+    assert len({path for row in files for path in row}) == 3 * len(files)
+    env = learn.make_env(5, "cells-ap")()
+    assert env.unwrapped.reward == "average_precision"
+    assert env.action_space.n == 19 * 61  # the cells
+    assert learn.make_env(5, "gaussian")().unwrapped.reward == "cross_entropy"
+
+
 def test_learn_loads_a_trained_cell_scorer_and_acts_as_sb3_does(monkeypatch, tmp_path):
     pytest.importorskip("stable_baselines3")  # the learn extra (torch): not in CI
     learn = _load("learn", monkeypatch)

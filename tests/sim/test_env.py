@@ -448,6 +448,40 @@ def test_the_fast_reward_is_the_cross_entropy_drop_on_the_candidate_grid():
         EmbeddedBeadsEnv(reward_grid="coarse")
 
 
+@pytest.mark.parametrize("grid", ["candidates", "metric"])
+def test_the_ap_reward_is_the_rise_of_average_precision(grid):
+    from sklearn.metrics import average_precision_score
+
+    from palpate.explore.method.gp import probit_average
+
+    env = make(reward_grid=grid, reward="average_precision")
+    _, info = env.reset(seed=3)
+    base = env.unwrapped
+    step_mm = FAST.candidate_step_mm if grid == "candidates" else FAST.metric_step_mm
+    map_grid = base.workspace.grid(step_mm)
+    truth = base.rig.ground_truth(map_grid).clusters.ravel()
+    start = info["metrics"]["ap_clusters"]
+    assert start == pytest.approx(truth.mean(), rel=1e-12)  # the no-data map: the base rate
+    rewards = []
+    for action in random_actions(5, seed=4):
+        _, reward, _, _, info = env.step(action)
+        rewards.append(reward)
+        probability = probit_average(*base.episode.gp.latent_grid(map_grid)).ravel()
+        expected = average_precision_score(truth, probability)
+        assert info["metrics"]["ap_clusters"] == pytest.approx(expected, rel=1e-9)
+    assert sum(rewards) == pytest.approx(info["metrics"]["ap_clusters"] - start, abs=1e-12)
+    assert max(rewards) > 0.0  # the presses moved the ranking
+
+
+def test_the_ap_reward_is_zero_on_a_plate_without_beads():
+    env = make(reward="average_precision")
+    env.reset(seed=0, options={"configuration": BeadConfiguration.empty()})
+    rewards, infos = play(env, random_actions(SMALL.total))
+    assert np.all(rewards == 0.0) and math.isnan(infos[-1]["metrics"]["ap_clusters"])
+    with pytest.raises(ConfigurationError, match="reward must be one of"):
+        EmbeddedBeadsEnv(reward="iou")
+
+
 def test_make_vec_steps_independent_copies():
     envs = gymnasium.make_vec(
         ENV_ID,
