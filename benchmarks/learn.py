@@ -3,10 +3,12 @@
 ``train`` learns in a vector of env processes at the env's defaults (fast reward, staged refit,
 computed relief) on plates the env generates, with a Gaussian action (``--design gaussian``) or
 a choice among the pooled map's cells scored by a convolution (``--design cells``,
-`learn_cells`); ``evaluate`` runs the learned policies, ``random``
-and the leaderboard's best (``search-footprint``) through `PolicyAgent` on the bundled and the
-third held-out plates (the same plates, seeds and metrics for all); ``report`` writes the
-tables, the paired test of AP at +16 and BENCHMARKS.md's block. Needs the ``learn`` extra.
+`learn_cells`; ``cells-ap`` the same on the rise of AP instead of the cross-entropy drop);
+``evaluate`` runs the learned policies, ``random`` and the leaderboard's best
+(``search-footprint``) through `PolicyAgent` on the bundled and the third held-out plates (the
+same plates, seeds and metrics for all); ``report`` writes the tables, the paired tests of AP
+and BENCHMARKS.md's block, with seeds past 0-2 (``--first-seed``) apart as a replication. Needs
+the ``learn`` extra.
 
     python benchmarks/learn.py train [--design gaussian|cells|cells-ap] [--steps 200000]
     python benchmarks/learn.py evaluate [--policies ppo,ppo-cells-ap,random,...] [--model D=P]
@@ -109,6 +111,9 @@ BASELINES = ("random", "search-footprint")
 # of the network's first layer, so that PPO's updates cost less than the env's steps here.
 POOLED = (61, 19)
 MODEL_LIMIT_MB = 5.0
+# The tables' seeds are 0-2; episodes of later seeds (`evaluate --first-seed 3`) are a
+# replication, drawn after the tables were seen, and reported apart from them.
+JUDGED_SEEDS = 3
 
 
 # ---------------------------------------------------------------------- what the network sees
@@ -570,21 +575,21 @@ def evaluate(args: argparse.Namespace) -> None:
     if "gaussian" not in chosen_files and not files["gaussian"].is_file():
         files["gaussian"] = WORK / "policy_final.pt"
     for name in names:
-        key = learned_design(name)
-        policy, env = policy_named(name, None if key is None else files[key])
+        design = learned_design(name)
+        policy, env = policy_named(name, None if design is None else files[design])
         stored = args.store_as or name
         episodes = dict(done.get("episodes", {}).get(stored, {}))
         start, cpu = time.perf_counter(), time.process_time()
         for set_name, set_plates in chosen.items():
             for plate_name, configuration in set_plates.items():
-                for seed in range(args.seeds):
+                for seed in range(args.first_seed, args.first_seed + args.seeds):
                     key = f"{set_name}/{plate_name}/{seed}"
                     if key not in episodes:
                         episodes[key] = episode(env, policy, configuration, seed)
             extra = {
                 "commit": commit(),
                 "machine": machine(),
-                "model": None if key is None else str(files[key]),
+                "model": None if design is None else str(files[design]),
                 "wall_s": time.perf_counter() - start,
                 "cpu_s": time.process_time() - cpu,
                 "load_average_end": os.getloadavg(),
@@ -628,12 +633,25 @@ def stopped(args: argparse.Namespace) -> None:
 # ---------------------------------------------------------------------- report
 
 
-def paired(report: dict[str, Any], first: str, second: str, set_name: str, k: int) -> str:
+def judged(key: str, set_name: str, replication: bool = False) -> bool:
+    """Whether episode ``key`` (set/plate/seed) is of the set: in the tables, or the replication."""
+    seed = int(key.rsplit("/", 1)[1])
+    return key.startswith(f"{set_name}/") and (seed >= JUDGED_SEEDS) == replication
+
+
+def paired(
+    report: dict[str, Any],
+    first: str,
+    second: str,
+    set_name: str,
+    k: int,
+    replication: bool = False,
+) -> str:
     """``won/pairs (share), p`` of ``first`` against ``second`` on AP at +k (Wilcoxon)."""
     from scipy import stats
 
     a_eps, b_eps = report["episodes"].get(first, {}), report["episodes"].get(second, {})
-    keys = sorted(key for key in a_eps if key in b_eps and key.startswith(f"{set_name}/"))
+    keys = sorted(key for key in a_eps if key in b_eps and judged(key, set_name, replication))
     a = np.array([a_eps[key]["metrics"][str(k)]["ap_clusters"] for key in keys])
     b = np.array([b_eps[key]["metrics"][str(k)]["ap_clusters"] for key in keys])
     both = np.isfinite(a) & np.isfinite(b)  # AP is undefined on a plate without beads
@@ -686,7 +704,7 @@ def tables(report: dict[str, Any]) -> str:
             "|---|---|" + "---|" * (len(MARKS) + 6),
         ]
         for name in names:
-            eps = [e for key, e in report["episodes"][name].items() if key.startswith(set_name)]
+            eps = [e for key, e in report["episodes"][name].items() if judged(key, set_name)]
             if not eps:
                 continue
 
@@ -719,7 +737,31 @@ def tables(report: dict[str, Any]) -> str:
                 for other in others:
                     cells = [paired(report, first, other, set_name, k) for k in MARKS]
                     lines.append(f"| {first} against {other} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return "\n".join(lines + replication_table(report))
+
+
+def replication_table(report: dict[str, Any]) -> list[str]:
+    """The paired tests against random on the seeds past the tables' (none: no lines)."""
+    rows = []
+    for set_name in ("bundled", "heldout"):
+        for name, episodes in report["episodes"].items():
+            seeds = {int(key.rsplit("/", 1)[1]) for key in episodes if judged(key, set_name, True)}
+            if not name.startswith("ppo") or not seeds:
+                continue
+            cells = [paired(report, name, "random", set_name, k, replication=True) for k in MARKS]
+            label = f"{set_name}, seeds {min(seeds)}-{max(seeds)}"
+            rows.append(f"| {name} against random, {label} | " + " | ".join(cells) + " |")
+    if not rows:
+        return []
+    head = " | ".join(f"+{k}: won, mean difference, p" for k in MARKS)
+    return [
+        "",
+        "**Replication** (seeds past the tables' 0-2, run after the tables were seen)",
+        "",
+        f"| paired (AP) | {head} |",
+        "|---|" + "---|" * len(MARKS),
+        *rows,
+    ]
 
 
 def training_line(design: str, run: dict[str, Any]) -> str:
@@ -767,7 +809,8 @@ def main() -> None:
     judge = commands.add_parser("evaluate", help="run the policies through PolicyAgent")
     judge.add_argument("--policies", default="ppo,ppo-mean,random,search-footprint")
     judge.add_argument("--sets", default="bundled,heldout")
-    judge.add_argument("--seeds", type=int, default=3, help="seeds 0 .. n-1 (default 3)")
+    judge.add_argument("--seeds", type=int, default=3, help="how many seeds (default 3)")
+    judge.add_argument("--first-seed", type=int, default=0, help="the first seed (default 0)")
     judge.add_argument(
         "--model",
         action="append",

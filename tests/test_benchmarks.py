@@ -185,6 +185,57 @@ def test_each_learned_design_trains_on_its_reward_and_names_its_policies(monkeyp
     assert learn.make_env(5, "gaussian")().unwrapped.reward == "cross_entropy"
 
 
+def test_learn_evaluate_merges_each_policys_episodes(monkeypatch, tmp_path):
+    import argparse
+
+    from palpate.sim.plate import BeadConfiguration, bundled_configurations
+
+    learn = _load("learn", monkeypatch)
+    monkeypatch.setattr(learn, "EVALUATION", tmp_path / "learn.json")
+    first = bundled_configurations()[0]
+    monkeypatch.setattr(
+        learn, "plates", lambda sets: {"bundled": {first.stem: BeadConfiguration.read(first)}}
+    )
+    args = {"sets": "bundled", "seeds": 1, "first_seed": 0, "store_as": None, "model": []}
+    learn.evaluate(argparse.Namespace(policies="random", **args))
+    report = json.loads((tmp_path / "learn.json").read_text())
+    episode = report["episodes"]["random"][f"bundled/{first.stem}/0"]
+    assert set(episode["metrics"]) == {"8", "16", "32"}
+    assert len(episode["presses"]) == learn.BUDGET.total
+    assert report["runs"]["random"]["model"] is None  # no policy file: a catalog policy
+    with pytest.raises(SystemExit, match="--model names designs"):
+        learn.evaluate(argparse.Namespace(policies="random", **(args | {"model": ["nope=x"]})))
+
+
+def test_learn_reports_later_seeds_apart_as_a_replication(monkeypatch):
+    learn = _load("learn", monkeypatch)
+
+    def episodes(ap):
+        metrics = {str(k): {m: ap for m in learn.METRICS} for k in learn.MARKS}
+        return {"metrics": metrics, "presses": [[50.0 + i, 40.0] for i in range(24)]}
+
+    # ppo ahead of random on seeds 0-2 by 0.1, behind on seeds 3-4 by 0.2 (random: 0.5).
+    report = {"episodes": {"random": {}, "ppo-cells-ap": {}}}
+    for plate in range(6):
+        for seed in range(5):
+            key = f"heldout/p{plate}/{seed}"
+            report["episodes"]["random"][key] = episodes(0.5)
+            report["episodes"]["ppo-cells-ap"][key] = episodes(0.6 if seed < 3 else 0.3)
+    text = learn.tables(report)
+    main, replication = text.split("**Replication**")
+    assert "| ppo-cells-ap | 18 | 0.600 |" in main  # the tables: seeds 0-2 only
+    assert "18/18 (100%), mean +0.100" in main
+    assert "heldout, seeds 3-4 | 0/12 (0%), mean -0.200" in replication
+    assert "**Replication**" not in learn.tables(
+        {
+            "episodes": {
+                n: {k: e for k, e in eps.items() if learn.judged(k, "heldout")}
+                for n, eps in report["episodes"].items()
+            }
+        }
+    )
+
+
 def test_learn_loads_a_trained_cell_scorer_and_acts_as_sb3_does(monkeypatch, tmp_path):
     pytest.importorskip("stable_baselines3")  # the learn extra (torch): not in CI
     learn = _load("learn", monkeypatch)
