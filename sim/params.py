@@ -6,6 +6,7 @@ thickness, press depth, beads) is `sim.geometry.PlateGeometry`.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields, replace
 
@@ -267,6 +268,7 @@ def footprint_depths_mm(calibration_name: str = DEFAULT_CALIBRATION) -> tuple[fl
     return tuple(_FOOTPRINT_FELT.get(calibration_name, {}))
 
 
+@functools.lru_cache(maxsize=64)  # a constant per (depth, calibration); `Footprint` is frozen
 def measured_footprint(
     press_depth_mm: float = 12.0, calibration_name: str = DEFAULT_CALIBRATION
 ) -> Footprint:

@@ -6,6 +6,7 @@ the sensor's depth image; every parameter is a field of `SensorParams`.
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 import time
@@ -38,6 +39,10 @@ def _radius_mm(params: SensorParams) -> np.ndarray:
     return np.hypot(offsets[None, :], offsets[:, None])
 
 
+# Both images are read-only constants of the sensor's parameters, built at every new plate's
+# sensor and every env reset: kept per parameters (a few MB each for the few sensors a process
+# uses).
+@functools.lru_cache(maxsize=8)
 def reference_image(params: SensorParams) -> np.ndarray:
     """Return the undeformed sensor's depth image, float32 mm (read-only).
 
@@ -52,6 +57,7 @@ def reference_image(params: SensorParams) -> np.ndarray:
     return image
 
 
+@functools.lru_cache(maxsize=8)
 def valid_mask(params: SensorParams) -> np.ndarray:
     """Return the pixels that see the gel: the dome's footprint disc (read-only bool)."""
     mask = _radius_mm(params) <= params.dome_radius_mm

@@ -6,6 +6,7 @@ without a simulator.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import cv2
@@ -56,9 +57,21 @@ def _closed_discs(occupied: np.ndarray, grid: Grid, plate: PlateGeometry) -> np.
     b of the free set F = {z : |z - c| > a + b for every bead centre c}. F is rastered finely and
     a Euclidean distance transform gives each point's distance to it.
     """
-    rows, cols = np.nonzero(occupied)
-    if rows.size == 0:
+    if not occupied.any():
         return np.zeros(grid.shape, dtype=bool)
+    occupied = np.ascontiguousarray(occupied, dtype=bool)
+    distance_mm, x0, y0 = _free_distance(occupied.tobytes(), occupied.shape, plate)
+    return _sample(distance_mm, x0, y0, CLOSING_RASTER_MM, grid) > plate.pitch_mm / 2
+
+
+# A rig draws its truth on two grids (the metric grid, and the env's candidate grid for its fast
+# reward) from the same raster, whose distance transform is most of the cost: the last few kept.
+@functools.lru_cache(maxsize=4)
+def _free_distance(
+    occupied: bytes, shape: tuple[int, int], plate: PlateGeometry
+) -> tuple[np.ndarray, float, float]:
+    """The distance to F on the fine raster (read-only), mm, and the raster's origin (x0, y0)."""
+    rows, cols = np.nonzero(np.frombuffer(occupied, dtype=bool).reshape(shape))
     centres = plate.hole_centres_mm(rows, cols)
     a, b = plate.bead_radius_mm, plate.pitch_mm / 2
     step = CLOSING_RASTER_MM
@@ -68,7 +81,8 @@ def _closed_discs(occupied: np.ndarray, grid: Grid, plate: PlateGeometry) -> np.
     nx, ny = (np.ceil((centres.max(axis=0) + reach - (x0, y0)) / step).astype(int) + 1).tolist()
     near = _union_of_discs(centres, a + b, x0, y0, step, (ny, nx))
     distance_mm = cv2.distanceTransform(near, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * step
-    return _sample(distance_mm, x0, y0, step, grid) > b
+    distance_mm.flags.writeable = False
+    return distance_mm, float(x0), float(y0)
 
 
 def _union_of_discs(

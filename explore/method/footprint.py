@@ -6,6 +6,7 @@ footprint benchmark (simulated presses) and ``rig calibrate`` (presses around on
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -188,6 +189,9 @@ class Footprint:
             raise DataError(f"not a footprint ({error})") from None
 
 
+# Kept: every episode builds its footprint from the same counts, and scipy's binomtest takes 1.5
+# ms an interval (a 21-offset curve, twice an episode, was a third of an env reset).
+@functools.lru_cache(maxsize=4096)
 def wilson_interval(felt: int, presses: int, confidence: float = 0.95) -> tuple[float, float]:
     """The Wilson score interval of a binomial proportion ``felt / presses``."""
     interval = binomtest(int(felt), int(presses)).proportion_ci(confidence, method="wilson")

@@ -99,3 +99,26 @@ def test_cluster_area_is_between_the_discs_and_their_dilation():
     assert area_beads == pytest.approx(config.count * math.pi * A**2, rel=0.03)
     assert truth.clusters.sum() * cell > area_beads
     assert truth.clusters.sum() * cell < config.count * PLATE.pitch_mm**2 * 1.5
+
+
+def test_the_kept_closing_raster_serves_each_plate_its_own_truth():
+    """The closing's raster is kept per occupancy: no plate or grid gets another's truth."""
+    from palpate.sim import truth as truth_module
+
+    rng = np.random.default_rng(11)
+    plates = [generate(rng, clusters=3, beads_mean=5) for _ in range(6)]
+    fine, coarse = Workspace().grid(0.5), Workspace().grid(2.5)
+    truth_module._free_distance.cache_clear()
+    fresh = []
+    for config in plates:
+        fresh.append([config.ground_truth(g).clusters for g in (fine, coarse)])
+        truth_module._free_distance.cache_clear()
+    for config, expected in zip(plates + plates[::-1], fresh + fresh[::-1], strict=True):
+        for g, clusters in zip((fine, coarse), expected, strict=True):
+            np.testing.assert_array_equal(config.ground_truth(g).clusters, clusters)
+    assert truth_module._free_distance.cache_info().hits > 0
+    assert len({c[1].tobytes() for c in fresh}) == len(plates)  # the plates do differ
+    raster = truth_module._free_distance.__wrapped__  # the kept arrays cannot be written to
+    occupied = plates[0].occupied
+    distance, _, _ = raster(occupied.tobytes(), occupied.shape, PLATE)
+    assert not distance.flags.writeable
