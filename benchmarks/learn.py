@@ -567,6 +567,8 @@ def evaluate(args: argparse.Namespace) -> None:
     names = args.policies.split(",")
     if args.store_as and len(names) != 1:
         raise SystemExit("--store-as names one policy's results: give one policy")
+    if any("=" not in item for item in args.model):
+        raise SystemExit(f"--model takes DESIGN=PATH, got {args.model}")
     chosen_files = dict(item.split("=", 1) for item in args.model)
     unknown = sorted(set(chosen_files) - set(DESIGNS))
     if unknown:

@@ -205,6 +205,8 @@ def test_learn_evaluate_merges_each_policys_episodes(monkeypatch, tmp_path):
     assert report["runs"]["random"]["model"] is None  # no policy file: a catalog policy
     with pytest.raises(SystemExit, match="--model names designs"):
         learn.evaluate(argparse.Namespace(policies="random", **(args | {"model": ["nope=x"]})))
+    with pytest.raises(SystemExit, match="DESIGN=PATH"):
+        learn.evaluate(argparse.Namespace(policies="random", **(args | {"model": ["cells.pt"]})))
 
 
 def test_learn_reports_later_seeds_apart_as_a_replication(monkeypatch):
