@@ -105,6 +105,21 @@ def test_outside_the_gel_the_image_is_the_reference(lone):
     np.testing.assert_array_equal(touch.depth[~touch.valid], touch.reference[~touch.valid])
 
 
+def test_the_image_is_the_resized_contact_inside_the_gel_and_plus_zero_outside(lone):
+    """The masked copy gives np.where's floats bit for bit, noise of either sign included."""
+    import cv2
+
+    device = lone.device
+    n = device.params.contact_px
+    contact = np.random.default_rng(3).normal(0.0, 2.0, (n, n)).astype(np.float32)
+    image = device._to_image(contact)
+    side = device.physical.image_px
+    resized = cv2.resize(contact, (side, side), interpolation=cv2.INTER_LINEAR)
+    expected = np.where(valid_mask(device.physical), resized, np.float32(0))
+    assert image.dtype == np.float32 and image.tobytes() == expected.tobytes()  # +0, never -0
+    assert (image[~device.valid] == 0).all() and (resized[~device.valid] < 0).any()
+
+
 def test_quantization_option():
     params = SensorParams(quantization_mm=0.05, relief="direct")
     with SimRig(LONE, sensor=params) as rig:
