@@ -635,10 +635,21 @@ def stopped(args: argparse.Namespace) -> None:
 # ---------------------------------------------------------------------- report
 
 
+def seed_of(key: str) -> int:
+    """The seed of episode ``key`` (set/plate/seed)."""
+    return int(key.rsplit("/", 1)[1])
+
+
 def judged(key: str, set_name: str, replication: bool = False) -> bool:
     """Whether episode ``key`` (set/plate/seed) is of the set: in the tables, or the replication."""
-    seed = int(key.rsplit("/", 1)[1])
-    return key.startswith(f"{set_name}/") and (seed >= JUDGED_SEEDS) == replication
+    return key.startswith(f"{set_name}/") and (seed_of(key) >= JUDGED_SEEDS) == replication
+
+
+# The head of a table of `paired` tests, one column a mark.
+PAIRED_HEAD = [
+    "| paired (AP) | " + " | ".join(f"+{k}: won, mean difference, p" for k in MARKS) + " |",
+    "|---|" + "---|" * len(MARKS),
+]
 
 
 def paired(
@@ -728,13 +739,7 @@ def tables(report: dict[str, Any]) -> str:
         learned = [n for n in names if n.startswith("ppo")]
         others = [n for n in names if not n.startswith("ppo")]
         if learned and others:
-            lines += [
-                "",
-                "| paired (AP) | "
-                + " | ".join(f"+{k}: won, mean difference, p" for k in MARKS)
-                + " |",
-                "|---|" + "---|" * len(MARKS),
-            ]
+            lines += ["", *PAIRED_HEAD]
             for first in learned:
                 for other in others:
                     cells = [paired(report, first, other, set_name, k) for k in MARKS]
@@ -747,7 +752,7 @@ def replication_table(report: dict[str, Any]) -> list[str]:
     rows = []
     for set_name in ("bundled", "heldout"):
         for name, episodes in report["episodes"].items():
-            seeds = {int(key.rsplit("/", 1)[1]) for key in episodes if judged(key, set_name, True)}
+            seeds = {seed_of(key) for key in episodes if judged(key, set_name, True)}
             if not name.startswith("ppo") or not seeds:
                 continue
             cells = [paired(report, name, "random", set_name, k, replication=True) for k in MARKS]
@@ -755,13 +760,11 @@ def replication_table(report: dict[str, Any]) -> list[str]:
             rows.append(f"| {name} against random, {label} | " + " | ".join(cells) + " |")
     if not rows:
         return []
-    head = " | ".join(f"+{k}: won, mean difference, p" for k in MARKS)
     return [
         "",
         "**Replication** (seeds past the tables' 0-2, run after the tables were seen)",
         "",
-        f"| paired (AP) | {head} |",
-        "|---|" + "---|" * len(MARKS),
+        *PAIRED_HEAD,
         *rows,
     ]
 
@@ -801,7 +804,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     learn = commands.add_parser("train", help="train PPO in the vector env")
-    learn.add_argument("--design", choices=sorted(DESIGNS), default="gaussian", help="the action")
+    learn.add_argument(
+        "--design", choices=sorted(DESIGNS), default="gaussian", help="the action and reward"
+    )
     learn.add_argument("--steps", type=int, default=200_000, help="env steps (default 200000)")
     learn.add_argument("--envs", type=int, default=2, help="env processes (default 2)")
     learn.add_argument("--n-steps", type=int, default=1024, help="steps per env per rollout")
