@@ -3,14 +3,15 @@
 ``train`` learns in a vector of env processes at the env's defaults (fast reward, staged refit,
 computed relief) on plates the env generates, with a Gaussian action (``--design gaussian``) or
 a choice among the pooled map's cells scored by a convolution (``--design cells``,
-`learn_cells`; ``cells-ap`` the same on the rise of AP instead of the cross-entropy drop);
+`learn_cells`; ``cells-ap`` the same on the rise of AP instead of the cross-entropy drop;
+``cells-cover`` that, also shown what the presses left unlooked-at, on `sim.families`' plates);
 ``evaluate`` runs the learned policies, ``random`` and the leaderboard's best
 (``search-footprint``) through `PolicyAgent` on the bundled and the third held-out plates (the
 same plates, seeds and metrics for all); ``report`` writes the tables, the paired tests of AP
 and BENCHMARKS.md's block, with seeds past 0-2 (``--first-seed``) apart as a replication. Needs
 the ``learn`` extra.
 
-    python benchmarks/learn.py train [--design gaussian|cells|cells-ap] [--steps 200000]
+    python benchmarks/learn.py train [--design gaussian|cells|cells-ap|cells-cover]
     python benchmarks/learn.py evaluate [--policies ppo,ppo-cells-ap,random,...] [--model D=P]
     python benchmarks/learn.py report
 """
@@ -35,13 +36,15 @@ from common import ROOT, commit, machine, write_generated
 from gymnasium import spaces
 
 from palpate.explore.method.catalog import PolicySpec
+from palpate.explore.method.footprint import Footprint
 from palpate.explore.method.gp import probit_average
 from palpate.explore.method.policies import PlanningState, Policy
 from palpate.explore.method.settings import Budget
+from palpate.explore.method.soft_coverage import miss_probability
 from palpate.explore.rig import Workspace
 from palpate.sim.agent import PolicyAgent
 from palpate.sim.env import EmbeddedBeadsEnv
-from palpate.sim.families import third_heldout_set
+from palpate.sim.families import FAMILIES, generate_family, third_heldout_set
 from palpate.sim.plate import BeadConfiguration, bundled_configurations
 
 RESULTS = ROOT / "benchmarks" / "results"
@@ -62,6 +65,10 @@ class Design:
         cells: The press is a choice among the pooled cells (`CellActions`, `learn_cells`).
         reward: The env's ``reward`` (`EmbeddedBeadsEnv`).
         learning_rate: PPO's.
+        coverage: The network also sees ``unseen``, what the presses left unlooked-at
+            (`unseen_map`).
+        plates: ``"generate"`` (`sim.plate.generate`'s clustered plates, the env's own) or
+            ``"families"`` (`TuningPlates`).
     """
 
     training: Path
@@ -71,6 +78,8 @@ class Design:
     cells: bool = False
     reward: str = "cross_entropy"
     learning_rate: float = 3e-4
+    coverage: bool = False
+    plates: str = "generate"
 
     @property
     def policies(self) -> tuple[str, str]:
@@ -78,7 +87,7 @@ class Design:
         return self.policy, self.policy + ("-mode" if self.cells else "-mean")
 
 
-def _cells(name: str, reward: str) -> Design:
+def _cells(name: str, reward: str, coverage: bool = False, plates: str = "generate") -> Design:
     # 1e-3: at SB3's 3e-4 the softmax over 1,159 cells moved by an approximate KL of 2.5e-4 an
     # update (PPO's clip is tuned for about 0.01) and stayed uniform for 15 updates.
     stem = name.replace("-", "_")
@@ -90,6 +99,8 @@ def _cells(name: str, reward: str) -> Design:
         cells=True,
         reward=reward,
         learning_rate=1e-3,
+        coverage=coverage,
+        plates=plates,
     )
 
 
@@ -99,6 +110,10 @@ DESIGNS = {
     # The leaderboard's own metric as the reward: the cross-entropy drop taught the cells to
     # clear empty ground at the rim (BENCHMARKS.md, section 3).
     "cells-ap": _cells("cells-ap", "average_precision"),
+    # cells-ap did not beat random on the held-out plates, half of them lone beads that a map at
+    # the classifier's length scale does not show as searched: the footprint's view of what was
+    # looked at, and the families' plates (the tuning sets' make-up) to learn it on.
+    "cells-cover": _cells("cells-cover", "average_precision", coverage=True, plates="families"),
 }
 TRAINING, MODEL = DESIGNS["gaussian"].training, DESIGNS["gaussian"].model
 # The paper's prior and exploration and 16 mapping presses: checkpoints +8, +16 and +32 past the
@@ -125,53 +140,89 @@ def features(
     presses: int,
     position: np.ndarray,
     variance_high: float,
+    unseen: np.ndarray | None = None,
 ) -> dict[str, Any]:
-    """The network's input from the env's observation parts: pooled maps, variance in [0, 1]."""
+    """The network's input from the env's observation parts: pooled maps, variance in [0, 1].
+
+    ``unseen`` (`unseen_map`, already on the pooled cells) is added as it is when given.
+    """
     pooled = cv2.resize(np.asarray(probability, np.float32), POOLED, interpolation=cv2.INTER_AREA)
     spread = cv2.resize(np.asarray(variance, np.float32), POOLED, interpolation=cv2.INTER_AREA)
-    return {
+    shown = {
         "probability": np.clip(pooled, 0.0, 1.0).astype(np.float32),
         "variance": np.clip(spread / variance_high, 0.0, 1.0).astype(np.float32),
         "presses": np.int64(presses),
         "position": np.asarray(position, np.float64),
     }
+    if unseen is not None:
+        shown["unseen"] = np.asarray(unseen, np.float32)
+    return shown
 
 
-def feature_space(budget: Budget) -> spaces.Dict:
-    """The observation space of `features`."""
+def feature_space(budget: Budget, coverage: bool = False) -> spaces.Dict:
+    """The observation space of `features` (with ``unseen`` for a coverage design)."""
     shape = (POOLED[1], POOLED[0])
+    maps = ("probability", "variance", "unseen") if coverage else ("probability", "variance")
     return spaces.Dict(
         {
-            "probability": spaces.Box(0.0, 1.0, shape, np.float32),
-            "variance": spaces.Box(0.0, 1.0, shape, np.float32),
+            **{name: spaces.Box(0.0, 1.0, shape, np.float32) for name in maps},
             "presses": spaces.Discrete(budget.total + 1),
             "position": spaces.Box(-1.0, 1.0, (2,), np.float64),
         }
     )
 
 
+def unseen_map(
+    presses_mm: np.ndarray, footprint: Footprint | None, centres: np.ndarray
+) -> np.ndarray:
+    """``(rows, cols)`` per pooled cell, P(every press so far would miss a bead at its centre).
+
+    The footprint's view of what was looked at (`soft_coverage.miss_probability`), felt or not:
+    1 where no press reached, near 0 under a press. The probability map says what was felt.
+
+    Raises:
+        ValueError: The rig reports no footprint.
+    """
+    if footprint is None:
+        raise ValueError("a coverage design needs the sensor's measured footprint")
+    miss = miss_probability(footprint, presses_mm, centres)
+    return miss.reshape(POOLED[1], POOLED[0]).astype(np.float32)
+
+
 class Features(gymnasium.ObservationWrapper[dict[str, Any], np.ndarray, dict[str, Any]]):
     """The env's observation as `features` (training); `LearnedPolicy` builds the same."""
 
-    def __init__(self, env: gymnasium.Env[dict[str, Any], np.ndarray]) -> None:
+    def __init__(
+        self, env: gymnasium.Env[dict[str, Any], np.ndarray], coverage: bool = False
+    ) -> None:
         super().__init__(env)
         base = env.unwrapped
         assert isinstance(base, EmbeddedBeadsEnv)
+        self.base = base
         self.variance_high = base.variance_high
-        self.observation_space = feature_space(base.budget)
+        self.coverage = coverage
+        self.centres = cell_centres(base.workspace, base.settings.candidate_step_mm)
+        self.observation_space = feature_space(base.budget, coverage)
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
-        """The env's observation, pooled."""
+        """The env's observation, pooled (and what its presses left unlooked-at)."""
+        unseen = None
+        if self.coverage:
+            episode = self.base.episode
+            unseen = unseen_map(np.array(episode.presses), episode.footprint, self.centres)
         return features(
             observation["probability"],
             observation["variance"],
             int(observation["presses"]),
             observation["position"],
             self.variance_high,
+            unseen,
         )
 
 
-def state_features(state: PlanningState, variance_high: float) -> dict[str, Any]:
+def state_features(
+    state: PlanningState, variance_high: float, coverage: bool = False
+) -> dict[str, Any]:
     """`features` of the observation the env shows before the press ``state`` plans."""
     mean, var = state.latent_on_candidates()
     presses = np.asarray(state.presses, dtype=float).reshape(-1, 2)
@@ -179,12 +230,17 @@ def state_features(state: PlanningState, variance_high: float) -> dict[str, Any]
         position = np.clip(2.0 * state.workspace.to_unit(presses[-1:])[0] - 1.0, -1.0, 1.0)
     else:
         position = np.zeros(2)
+    unseen = None
+    if coverage:
+        centres = cell_centres(state.workspace, state.candidates.step_mm)
+        unseen = unseen_map(presses, state.footprint, centres)
     return features(
         probit_average(mean, var).astype(np.float32),
         np.clip(var, 0.0, variance_high).astype(np.float32),
         len(presses),
         position,
         variance_high,
+        unseen,
     )
 
 
@@ -304,12 +360,14 @@ class LearnedCells(_Sampled):
         variance_high: The env's variance bound (the observation's scale).
         sample: Draw the cell (else the best one).
         name: Policy name in results.
+        coverage: Show the network ``unseen`` too (a coverage design).
     """
 
     scores: Callable[[dict[str, Any]], np.ndarray]
     variance_high: float
     sample: bool = True
     name: str = "ppo-cells"
+    coverage: bool = False
     _rng: np.random.Generator | None = field(default=None, init=False, repr=False)
     _centres: np.ndarray | None = field(default=None, init=False, repr=False)
 
@@ -320,7 +378,8 @@ class LearnedCells(_Sampled):
 
     def choose(self, state: PlanningState) -> tuple[float, float]:
         """Return the next press (x, y) mm."""
-        logits = np.asarray(self.scores(state_features(state, self.variance_high)), np.float64)
+        shown = state_features(state, self.variance_high, self.coverage)
+        logits = np.asarray(self.scores(shown), np.float64)
         if self.sample:
             weights = np.exp(logits - logits.max())
             cell = int(self._generator().choice(logits.size, p=weights / weights.sum()))
@@ -335,13 +394,53 @@ class LearnedCells(_Sampled):
 # ---------------------------------------------------------------------- training
 
 
+# The tuning sets' make-up (`sim.families.lone_heavy_set(seed, 1, 4)`): four single and four
+# sparse plates to one of each other family. No empty plate: AP, the reward, is undefined there.
+TUNING_WEIGHTS = {
+    family: 4.0 if family in ("single", "sparse") else 1.0
+    for family in FAMILIES
+    if family != "empty"
+}
+# The plates' stream is (seed, this tag): apart from the env's own stream of the same seed.
+_PLATE_STREAM = 19
+
+
+class TuningPlates(gymnasium.Wrapper[dict[str, Any], np.ndarray, dict[str, Any], np.ndarray]):
+    """Each reset presses a plate of `sim.families`, a family drawn by `TUNING_WEIGHTS`.
+
+    The plates come from their own stream, seeded by the reset's seed (else ``seed``): never
+    from a held-out set's seeds, which draw each plate from (set seed, family, index).
+    """
+
+    def __init__(self, env: gymnasium.Env[dict[str, Any], np.ndarray], seed: int) -> None:
+        super().__init__(env)
+        self._rng = np.random.default_rng([seed, _PLATE_STREAM])
+        names = list(TUNING_WEIGHTS)
+        self._families = names
+        self._weights = np.array([TUNING_WEIGHTS[n] for n in names]) / sum(TUNING_WEIGHTS.values())
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """The env's reset on the next drawn plate."""
+        if seed is not None:
+            self._rng = np.random.default_rng([seed, _PLATE_STREAM])
+        family = self._families[int(self._rng.choice(len(self._families), p=self._weights))]
+        configuration = generate_family(family, self._rng)
+        return self.env.reset(
+            seed=seed, options={**(options or {}), "configuration": configuration}
+        )
+
+
 def make_env(seed: int, design: str = "gaussian") -> Callable[[], gymnasium.Env[Any, Any]]:
     """A training env at the defaults with the design's reward; plates from ``seed``'s stream."""
     chosen = DESIGNS[design]
 
     def build() -> gymnasium.Env[Any, Any]:
-        base = EmbeddedBeadsEnv(budget=BUDGET, reward=chosen.reward)
-        env: gymnasium.Env[Any, Any] = Features(base)
+        base: gymnasium.Env[Any, Any] = EmbeddedBeadsEnv(budget=BUDGET, reward=chosen.reward)
+        if chosen.plates == "families":
+            base = TuningPlates(base, seed)
+        env: gymnasium.Env[Any, Any] = Features(base, chosen.coverage)
         if chosen.cells:
             env = CellActions(env)
         env.reset(seed=seed)
@@ -372,6 +471,17 @@ def train(args: argparse.Namespace) -> None:
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor, VecNormalize
 
     torch.set_num_threads(1)
+
+    class Updates(PPO):
+        """PPO whose gradient steps take ``--update-threads``: the envs wait while it updates."""
+
+        def train(self) -> None:
+            torch.set_num_threads(args.update_threads)
+            try:
+                super().train()
+            finally:
+                torch.set_num_threads(1)
+
     design = DESIGNS[args.design]
     design.work.mkdir(parents=True, exist_ok=True)
     # spawn: the workers are this process's children, so their CPU time is counted at the end.
@@ -392,7 +502,7 @@ def train(args: argparse.Namespace) -> None:
         policy = "MultiInputPolicy"
         # Actions are clipped to the box: a start at sigma = 0.6 presses the rims less often.
         policy_kwargs = {"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "log_std_init": -0.5}
-    model = PPO(
+    model = Updates(
         policy,
         env,
         n_steps=args.n_steps,
@@ -460,6 +570,9 @@ def train(args: argparse.Namespace) -> None:
         "design": args.design,
         "reward": design.reward,
         "learning_rate": design.learning_rate,
+        "coverage": design.coverage,
+        "plates": design.plates,
+        "update_threads": args.update_threads,
         "budget": [BUDGET.prior, BUDGET.exploration, BUDGET.mapping],
         "wall_s": wall,
         "cpu_s_learner": learner_cpu,
@@ -517,7 +630,8 @@ def policy_named(name: str, model: Path | None = None) -> tuple[Policy, Embedded
             return load_policy(Path(path), sample=sample), env
         from learn_cells import load_scores
 
-        return LearnedCells(load_scores(path), env.variance_high, sample, name), env
+        cells = LearnedCells(load_scores(path), env.variance_high, sample, name, design.coverage)
+        return cells, env
     spec = PolicySpec(name)
     env = EmbeddedBeadsEnv(budget=BUDGET)
     return spec.build(), EmbeddedBeadsEnv(budget=BUDGET, settings=spec.settings(env.settings))
@@ -812,6 +926,9 @@ def main() -> None:
     learn.add_argument("--n-steps", type=int, default=1024, help="steps per env per rollout")
     learn.add_argument("--seed", type=int, default=0, help="seed of PPO and of the plates")
     learn.add_argument("--checkpoint-every", type=int, default=20_480, help="steps")
+    learn.add_argument(
+        "--update-threads", type=int, default=2, help="torch threads in PPO's updates (default 2)"
+    )
     learn.add_argument("--smoke", action="store_true", help="a short run: nothing in results/")
     judge = commands.add_parser("evaluate", help="run the policies through PolicyAgent")
     judge.add_argument("--policies", default="ppo,ppo-mean,random,search-footprint")

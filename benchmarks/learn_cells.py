@@ -20,16 +20,19 @@ __all__ = ["CellPolicy", "CellScorer", "load_scores"]
 # Channels of the scorer's hidden maps: a few local detectors (felt here, unsure here, pressed
 # near here) are what the acquisition functions read; more would only slow the updates here.
 CHANNELS = 16
+# The maps a scorer reads, those of its observation space in this order (a coverage design's
+# ``unseen`` last, so that the designs before it load as they were trained).
+MAPS = ("probability", "variance", "unseen")
 
 
 class CellScorer(BaseFeaturesExtractor):
     """Per cell, a score from the 9 x 9 cells around it (about 45 mm); and the critic's summary.
 
-    Input channels: the probability map, the variance map (over its bound) and the share of the
-    budget pressed so far (a constant map). Two convolutions (5 x 5, then 3 x 3 dilated by 2: 4
-    cells each side, a pooled cell being about 5 mm) and a 1 x 1 score. The output is
-    the cells' scores (``rows * cols``), then the hidden maps' means and the budget share, which
-    `CellPolicy` hands to the actor and the critic.
+    Input channels: the probability map, the variance map (over its bound), ``unseen`` where the
+    observation has it, and the share of the budget pressed so far (a constant map). Two
+    convolutions (5 x 5, then 3 x 3 dilated by 2: 4 cells each side, a pooled cell being about
+    5 mm) and a 1 x 1 score. The output is the cells' scores (``rows * cols``), then the hidden
+    maps' means and the budget share, which `CellPolicy` hands to the actor and the critic.
     """
 
     def __init__(self, observation_space: spaces.Dict) -> None:
@@ -37,8 +40,9 @@ class CellScorer(BaseFeaturesExtractor):
         self.cells = int(rows * cols)
         self.budget = int(observation_space["presses"].n) - 1
         super().__init__(observation_space, features_dim=self.cells + CHANNELS + 1)
+        self.maps = [name for name in MAPS if name in observation_space.spaces]
         self.body = nn.Sequential(
-            nn.Conv2d(3, CHANNELS, 5, padding=2),
+            nn.Conv2d(len(self.maps) + 1, CHANNELS, 5, padding=2),
             nn.ReLU(),
             nn.Conv2d(CHANNELS, CHANNELS, 3, padding=2, dilation=2),
             nn.ReLU(),
@@ -47,13 +51,14 @@ class CellScorer(BaseFeaturesExtractor):
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         """``(batch, cells + CHANNELS + 1)``: scores, hidden means, budget share."""
-        probability, variance = observations["probability"], observations["variance"]
+        probability = observations["probability"]
         # SB3 hands a Discrete observation over one-hot, (batch, 1, n) or (batch, n).
         one_hot = observations["presses"].flatten(start_dim=1)
         steps = torch.arange(self.budget + 1, dtype=probability.dtype)
         share = (one_hot * steps).sum(dim=1) / self.budget
         phase = share[:, None, None].expand_as(probability)
-        hidden = self.body(torch.stack([probability, variance, phase], dim=1))
+        maps = [observations[name] for name in self.maps]
+        hidden = self.body(torch.stack([*maps, phase], dim=1))
         scores = self.score(hidden).flatten(start_dim=1)
         return torch.cat([scores, hidden.mean(dim=(2, 3)), share[:, None]], dim=1)
 

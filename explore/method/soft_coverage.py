@@ -15,10 +15,32 @@ from palpate.explore.errors import ConfigurationError
 from palpate.explore.method.coverage import Coverage, PressOutcome
 from palpate.explore.method.footprint import Footprint
 
-__all__ = ["SoftCoverage", "posterior_presence"]
+__all__ = ["SoftCoverage", "felt_probability", "miss_probability", "posterior_presence"]
 
 # No press rules an object out for certain: the measured curve's 96 of 96 at the axis is a sample.
 _MOST_FELT = 0.99
+
+
+def felt_probability(footprint: Footprint, points: np.ndarray, sites: np.ndarray) -> np.ndarray:
+    """``(m, k)`` P(a press at each point feels an object at each site), capped below 1.
+
+    Args:
+        footprint: The sensor's measured P(felt | d).
+        points: ``(m, 2)`` press positions, mm.
+        sites: ``(k, 2)`` where an object may be, mm.
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    sites = np.asarray(sites, dtype=float).reshape(-1, 2)
+    d = np.hypot(points[:, None, 0] - sites[None, :, 0], points[:, None, 1] - sites[None, :, 1])
+    return np.minimum(np.asarray(footprint.probability(d), dtype=float), _MOST_FELT)
+
+
+def miss_probability(footprint: Footprint, points: np.ndarray, sites: np.ndarray) -> np.ndarray:
+    """``(k,)`` P(presses at all the points miss an object at each site); 1 before any press.
+
+    What the presses left unlooked-at, whatever they felt: the product of ``1 - P(felt | d)``.
+    """
+    return np.prod(1.0 - felt_probability(footprint, points, sites), axis=0)
 
 
 def posterior_presence(prior: np.ndarray, miss: np.ndarray) -> np.ndarray:
@@ -65,11 +87,7 @@ class SoftCoverage(Coverage):
     def felt_probability(self, points: np.ndarray) -> np.ndarray:
         """``(m, k)`` P(a press at each point feels an object at each site)."""
         assert self.footprint is not None  # checked in __post_init__
-        points = np.asarray(points, dtype=float).reshape(-1, 2)
-        d = np.hypot(
-            points[:, None, 0] - self.sites[None, :, 0], points[:, None, 1] - self.sites[None, :, 1]
-        )
-        return np.minimum(np.asarray(self.footprint.probability(d), dtype=float), _MOST_FELT)
+        return felt_probability(self.footprint, points, self.sites)
 
     def absorb(self, outcome: PressOutcome) -> None:
         """Add one press: lower the miss chances of its footprint, or mark what it felt."""

@@ -4,7 +4,11 @@ import pytest
 from palpate.explore.errors import ConfigurationError
 from palpate.explore.method.coverage import Coverage, PressOutcome
 from palpate.explore.method.footprint import Footprint
-from palpate.explore.method.soft_coverage import SoftCoverage, posterior_presence
+from palpate.explore.method.soft_coverage import (
+    SoftCoverage,
+    miss_probability,
+    posterior_presence,
+)
 
 # P(felt | d): 1 to 4 mm, then falling linearly to 0 at 8 mm (0.5 at 6 mm).
 RAMP = Footprint((0.0, 4.0, 8.0), (1.0, 1.0, 0.0), 12.0)
@@ -27,6 +31,14 @@ def test_miss_is_the_product_of_the_misses_in_closed_form():
     assert not coverage.cleared[1]  # 0.5^4 = 0.0625 > 0.05
     coverage.absorb(_empty((0.0, 0.0)))
     assert coverage.cleared[1]  # 0.5^5 = 0.031
+
+
+def test_miss_probability_counts_every_press_felt_or_not_in_closed_form():
+    presses = np.array([[0.0, 0.0], [0.0, 0.0], [12.0, 0.0]])
+    # site 0: under two presses (0.01 each) and 12 mm from the third; site 1 (6 mm): 0.5 twice,
+    # and 6 mm from the third; site 2 (8.5 mm): 3.5 mm from the third, felt there (cap 0.99).
+    np.testing.assert_allclose(miss_probability(RAMP, presses, SITES), [0.01**2, 0.5**3, 0.01, 1.0])
+    np.testing.assert_array_equal(miss_probability(RAMP, NOTHING, SITES), np.ones(4))
 
 
 def test_a_hole_at_six_mm_is_not_ruled_out_by_one_press_where_the_hard_radius_rules_it_out():
