@@ -17,7 +17,11 @@ fourth's plates). ``--empty-first N`` starts the empty plate's rig seeds at N: s
 the same episodes in every set. ``--foam reference``
 runs a set under the `reference` foam calibration (`palpate.sim.calibration`; the rig reports that
 calibration's footprint, which the policies read, and the coverage bound uses it) into its own
-directory, results file and block; the default `paper` calibration's stay as they were. A killed
+directory, results file and block; the default `paper` calibration's stay as they were.
+``--families single,sparse`` runs only those families' plates (and the empty plate only if it is
+named), into their own directory, results file and block, with the tables of lone beads only:
+what a budget longer than the set's says of the coverage bound (the first presses are the set's
+own episodes again, press for press). A killed
 run resumes where it stopped; ``--report-only`` writes the tables from the episodes finished so
 far without running any.
 """
@@ -49,6 +53,7 @@ from palpate.explore.sweeps.summaries import SweepResult
 from palpate.explore.views.tables import markdown_lines, text_table
 from palpate.sim.calibration import CALIBRATIONS, DEFAULT_CALIBRATION
 from palpate.sim.families import (
+    FAMILIES,
     FIFTH_HELDOUT_SEED,
     FOURTH_HELDOUT_SEED,
     NEW_HELDOUT_SEED,
@@ -164,6 +169,25 @@ def under_foam(held: HeldoutSet, foam: str) -> HeldoutSet:
         results=held.results.with_name(f"{held.results.stem}-{foam}{held.results.suffix}"),
         out=held.out.with_name(f"{held.out.name}-{foam}"),
         script=f"{held.script} --foam {foam}",
+    )
+
+
+def only_families(held: HeldoutSet, families: Sequence[str]) -> HeldoutSet:
+    """``held`` with only ``families``' plates: its own run directory, results file and block."""
+    unknown = sorted(set(families) - set(FAMILIES))
+    if unknown:
+        raise SystemExit(f"--families: unknown {unknown}; use some of {', '.join(FAMILIES)}")
+    tag = "-".join(families)
+
+    def draw(per_family: int, lone: int) -> dict[str, BeadConfiguration]:
+        return {n: c for n, c in held.draw(per_family, lone).items() if family_of(n) in families}
+
+    return held._replace(
+        draw=draw,
+        label=f"{held.label}; its {', '.join(families)} plates only",
+        results=held.results.with_name(f"{held.results.stem}-{tag}{held.results.suffix}"),
+        out=held.out.with_name(f"{held.out.name}-{tag}"),
+        script=f"{held.script} --families {','.join(families)}",
     )
 
 
@@ -364,12 +388,19 @@ def target_lines(
         "presses (median ratio <= 0.5): "
         + ", ".join(f"{f} {r:.2f}" for f, r in large_ratios.items())
         + f" ({_verdict(all(r <= 0.5 for r in large_ratios.values()))}).",
-        "- Lone beads within 1.25x the coverage bound's presses (median): "
-        + ", ".join(f"{f} {r:.2f}" for f, r in lone_ratios.items())
-        + f" ({_verdict(all(r <= 1.25 for r in lone_ratios.values()))}).",
+        lone_target(lone_ratios),
         f"- Empty plate, no false group at the end in any of {seeds}: {false_groups} episodes "
         f"with one ({_verdict(false_groups == 0)}).",
     ]
+
+
+def lone_target(ratios: dict[str, float]) -> str:
+    """The lone beads' target line: each family's median ratio to the coverage bound."""
+    return (
+        "- Lone beads within 1.25x the coverage bound's presses (median): "
+        + ", ".join(f"{f} {r:.2f}" for f, r in ratios.items())
+        + f" ({_verdict(all(r <= 1.25 for r in ratios.values()))})."
+    )
 
 
 def set_tables(
@@ -465,6 +496,9 @@ def main() -> None:
     parser.add_argument("--per-family", type=int, default=2, help="plates per family")
     parser.add_argument("--budget", default="8,16,112", help="P,E,M (a smoke run: 8,4,4)")
     parser.add_argument("--out", type=Path, default=None, help="default: the set's")
+    parser.add_argument(
+        "--families", default="", help="only these families' plates (lone-bead tables only)"
+    )
     parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
     parser.add_argument(
         "--foam",
@@ -474,6 +508,9 @@ def main() -> None:
     )
     args = parser.parse_args()
     held_set = under_foam(SETS[args.set], args.foam)
+    families = args.families.split(",") if args.families else []
+    if families:
+        held_set = only_families(held_set, families)
     rig = calibrated_rig(args.foam)
     out = args.out or held_set.out
     named = args.methods.split(",") if args.methods else held_set.methods
@@ -494,6 +531,8 @@ def main() -> None:
         held_parts.append(run_sweep(held_plan, plates_dir, rig, workers=args.workers))
         if not stage_empty:  # --empty-methods named the best alone: it ran in the first stage
             continue
+        if families and "empty" not in families:
+            continue
         empty_sweep = empty_plan(
             stage_empty, args.empty_seeds, budget, held_set.seed, args.empty_first
         )
@@ -506,6 +545,9 @@ def main() -> None:
         f"- The whole benchmark under 30 min here: {worker_min / args.workers:.1f} min "
         f"({_verdict(worker_min / args.workers < 30)})."
     )
+    if families:  # a part of the set: its lone beads, not the set's targets
+        lone_lines, ratios = lone_beads(held, args.best, args.foam)
+        body, targets = [*checkpoint_rows(held), "", *lone_lines], [lone_target(ratios)]
     plates = sorted({s.configuration for s in held.summaries})
     lines = [
         f"Written by `benchmarks/heldout.py` at commit `{commit()}` on "
@@ -514,8 +556,13 @@ def main() -> None:
         f"{held_set.label}, seed {held_set.seed}, run once after "
         f"the methods were fixed): {len(plates)} plates of {len({family_of(p) for p in plates})} "
         f"families x {args.seeds} seeds, budget {budget.prior} + {budget.exploration} + "
-        f"{budget.mapping} (+{budget.total - budget.prior} past the prior), and the empty plate "
-        f"over {_seeds(args)}; `{args.best}` was named the best policy before the run. "
+        f"{budget.mapping} (+{budget.total - budget.prior} past the prior)"
+        + (
+            ""
+            if families and "empty" not in families
+            else f", and the empty plate over {_seeds(args)}"
+        )
+        + f"; `{args.best}` was named the best policy before the run. "
         f"{worker_min:.0f} min of worker time ({args.workers} workers)"
         + (", tables of the episodes finished so far." if args.report_only else "."),
         "",

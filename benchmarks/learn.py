@@ -408,8 +408,10 @@ _PLATE_STREAM = 19
 class TuningPlates(gymnasium.Wrapper[dict[str, Any], np.ndarray, dict[str, Any], np.ndarray]):
     """Each reset presses a plate of `sim.families`, a family drawn by `TUNING_WEIGHTS`.
 
-    The plates come from their own stream, seeded by the reset's seed (else ``seed``): never
-    from a held-out set's seeds, which draw each plate from (set seed, family, index).
+    The plates come from their own stream, seeded by the reset's seed (else ``seed``), not from
+    the held-out sets' (set seed, family, index). A family with few plates repeats them: a
+    single bead sits in one of 340 holes, so training sees the held-out sets' single plates too
+    (under other rig noise).
     """
 
     def __init__(self, env: gymnasium.Env[dict[str, Any], np.ndarray], seed: int) -> None:

@@ -39,23 +39,27 @@ def test_every_script_imports(name, monkeypatch):
 SMALL_SENSOR = {"image_px": 128, "mm_per_px": 0.275, "contact_px": 64}
 
 
-def _learning_env(learn, **kw):
+def _learning_env(learn, footprint=False, **kw):
+    """The learning env; with ``footprint``, the full sensor (the small one has no curve)."""
     from palpate.sim.env import EmbeddedBeadsEnv
 
-    return EmbeddedBeadsEnv(budget=learn.BUDGET, sensor=SMALL_SENSOR, deformation_px=32, **kw)
+    sensor = None if footprint else SMALL_SENSOR
+    return EmbeddedBeadsEnv(budget=learn.BUDGET, sensor=sensor, deformation_px=32, **kw)
 
 
-def test_learn_sees_through_policy_agent_what_it_saw_in_training(monkeypatch):
+@pytest.mark.parametrize("coverage", [False, True])
+def test_learn_sees_through_policy_agent_what_it_saw_in_training(monkeypatch, coverage):
     """The network's input built from a planning state is the wrapped env's observation."""
     learn = _load("learn", monkeypatch)
-    env = learn.Features(_learning_env(learn))
+    env = learn.Features(_learning_env(learn, footprint=coverage), coverage)
     obs, _ = env.reset(seed=4)
     rng = np.random.default_rng(0)
+    maps = ("probability", "variance", "unseen") if coverage else ("probability", "variance")
     for step in range(10):
         base = env.unwrapped
-        expected = learn.state_features(base.planning_state, base.variance_high)
+        expected = learn.state_features(base.planning_state, base.variance_high, coverage)
         assert obs in env.observation_space and set(obs) == set(expected)
-        for key in ("probability", "variance"):
+        for key in maps:
             np.testing.assert_array_equal(obs[key], expected[key])
         assert int(obs["presses"]) == int(expected["presses"]) == step
         np.testing.assert_allclose(obs["position"], expected["position"], rtol=0, atol=1e-12)
@@ -183,6 +187,68 @@ def test_each_learned_design_trains_on_its_reward_and_names_its_policies(monkeyp
     assert env.unwrapped.reward == "average_precision"
     assert env.action_space.n == 19 * 61  # the cells
     assert learn.make_env(5, "gaussian")().unwrapped.reward == "cross_entropy"
+
+
+def test_unseen_is_what_the_presses_footprints_left_unlooked_at(monkeypatch):
+    from palpate.explore.method.soft_coverage import miss_probability
+
+    learn = _load("learn", monkeypatch)
+    env = learn.CellActions(learn.Features(_learning_env(learn, footprint=True), coverage=True))
+    obs, _ = env.reset(seed=1)
+    np.testing.assert_array_equal(obs["unseen"], 1.0)  # nothing pressed yet
+    centres = env.centres
+    for cell in (61 * 9 + 30, 61 * 9 + 30, 100):
+        obs, *_ = env.step(np.int64(cell))
+    unseen = obs["unseen"].ravel()
+    footprint = env.unwrapped.episode.footprint
+    pressed = centres[[61 * 9 + 30, 61 * 9 + 30, 100]]
+    np.testing.assert_allclose(unseen, miss_probability(footprint, pressed, centres), rtol=1e-6)
+    assert unseen[61 * 9 + 30] == pytest.approx(0.01**2, rel=1e-5)  # twice under the press
+    far = np.hypot(*(centres - centres[100]).T) > 20.0
+    far &= np.hypot(*(centres - centres[61 * 9 + 30]).T) > 20.0
+    np.testing.assert_array_equal(unseen[far], 1.0)  # beyond the footprint's reach
+    with pytest.raises(ValueError, match="footprint"):
+        learn.unseen_map(pressed, None, centres)
+
+
+def test_tuning_plates_are_the_families_drawn_from_their_own_seeded_stream(monkeypatch):
+    from palpate.sim.families import FAMILIES
+
+    learn = _load("learn", monkeypatch)
+    assert "empty" not in learn.TUNING_WEIGHTS
+    assert learn.TUNING_WEIGHTS["single"] == 4 * learn.TUNING_WEIGHTS["rings"]
+    assert set(learn.TUNING_WEIGHTS) == set(FAMILIES) - {"empty"}
+
+    def drawn(seed, resets=6):
+        env = learn.TuningPlates(_learning_env(learn), seed=0)
+        plates = [env.reset(seed=seed)[1]["configuration"]]
+        plates += [env.reset()[1]["configuration"] for _ in range(resets - 1)]
+        return plates
+
+    first = drawn(3)
+    assert first == drawn(3)  # reproducible from the reset's seed
+    assert first != drawn(4)
+    assert len(set(first)) == len(first)  # a new plate each reset
+    env = learn.make_env(5, "cells-cover")()
+    assert isinstance(env.env.env, learn.TuningPlates)
+    assert env.observation_space["unseen"].shape == (19, 61)
+
+
+def test_a_coverage_scorer_reads_unseen_and_the_earlier_designs_load_as_trained(monkeypatch):
+    torch = pytest.importorskip("torch")  # the learn extra: not in CI
+    learn = _load("learn", monkeypatch)
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    from learn_cells import CellScorer
+
+    space = learn.feature_space(learn.BUDGET, coverage=True)
+    scorer, plain = CellScorer(space), CellScorer(learn.feature_space(learn.BUDGET))
+    assert scorer.body[0].in_channels == 4 and plain.body[0].in_channels == 3
+    assert scorer.maps == ["probability", "variance", "unseen"]
+    obs = {key: torch.as_tensor(value[None]) for key, value in space.sample().items()}
+    obs["presses"] = torch.nn.functional.one_hot(obs["presses"], space["presses"].n).float()
+    before = scorer(obs)[0, : scorer.cells]
+    obs["unseen"] = 1.0 - obs["unseen"]
+    assert not torch.allclose(before, scorer(obs)[0, : scorer.cells])
 
 
 def test_learn_evaluate_merges_each_policys_episodes(monkeypatch, tmp_path):
@@ -423,6 +489,22 @@ def test_heldout_fourth_set_and_the_reference_calibration_have_their_own_runs_an
     assert reference.out != fourth.out and reference.results != fourth.results
     assert reference.results.name == "heldout-fourth-reference.json"
     assert reference.seed == fourth.seed and reference.methods == fourth.methods
+
+
+def test_heldout_families_run_a_part_of_a_set_into_its_own_run_and_block(monkeypatch):
+    heldout = _load("heldout", monkeypatch)
+    fifth = heldout.under_foam(heldout.SETS["fifth"], "reference")
+    lone = heldout.only_families(fifth, ["single", "sparse"])
+    whole = fifth.draw(3, 12)
+    part = lone.draw(3, 12)
+    assert part == {n: c for n, c in whole.items() if n.split("-")[0] in ("single", "sparse")}
+    assert len(part) == 24
+    assert lone.out.name == "heldout-fifth-reference-single-sparse"
+    assert lone.results.name == "heldout-fifth-reference-single-sparse.json"
+    assert lone.script.endswith("--foam reference --families single,sparse")
+    assert lone.seed == fifth.seed
+    with pytest.raises(SystemExit, match="unknown"):
+        heldout.only_families(fifth, ["single", "blobs"])
 
 
 def test_groups_tuning_draws_tuning_plates_and_refuses_held_out_seeds(monkeypatch):
