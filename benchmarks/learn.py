@@ -417,9 +417,9 @@ class TuningPlates(gymnasium.Wrapper[dict[str, Any], np.ndarray, dict[str, Any],
     def __init__(self, env: gymnasium.Env[dict[str, Any], np.ndarray], seed: int) -> None:
         super().__init__(env)
         self._rng = np.random.default_rng([seed, _PLATE_STREAM])
-        names = list(TUNING_WEIGHTS)
-        self._families = names
-        self._weights = np.array([TUNING_WEIGHTS[n] for n in names]) / sum(TUNING_WEIGHTS.values())
+        self._families = list(TUNING_WEIGHTS)
+        weights = np.array(list(TUNING_WEIGHTS.values()))
+        self._weights = weights / weights.sum()
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
