@@ -540,14 +540,15 @@ def main() -> None:
     held, empty = _merged(out / "plates", held_parts), _merged(out / "empty", empty_parts)
     wall = time.perf_counter() - started
     worker_min = sum(s.wall_s for s in held.summaries + empty.summaries) / 60
-    body, targets, _ = set_tables(held, empty, args.best, args.foam, _seeds(args))
-    targets.append(
-        f"- The whole benchmark under 30 min here: {worker_min / args.workers:.1f} min "
-        f"({_verdict(worker_min / args.workers < 30)})."
-    )
     if families:  # a part of the set: its lone beads, not the set's targets
         lone_lines, ratios = lone_beads(held, args.best, args.foam)
         body, targets = [*checkpoint_rows(held), "", *lone_lines], [lone_target(ratios)]
+    else:
+        body, targets, _ = set_tables(held, empty, args.best, args.foam, _seeds(args))
+        targets.append(
+            f"- The whole benchmark under 30 min here: {worker_min / args.workers:.1f} min "
+            f"({_verdict(worker_min / args.workers < 30)})."
+        )
     plates = sorted({s.configuration for s in held.summaries})
     lines = [
         f"Written by `benchmarks/heldout.py` at commit `{commit()}` on "

@@ -19,6 +19,7 @@ the ``learn`` extra.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -317,6 +318,8 @@ def load_policy(path: Path, sample: bool = True) -> LearnedPolicy:
     return LearnedPolicy(predict, EmbeddedBeadsEnv(budget=BUDGET).variance_high, sample, name)
 
 
+# A constant of the workspace (frozen) and the grid step, read at every choice: kept, read-only.
+@functools.lru_cache(maxsize=8)
 def cell_centres(workspace: Workspace, step_mm: float) -> np.ndarray:
     """``(cells, 2)`` mm: each pooled cell's centre, the mean of the candidates it pools.
 
@@ -325,9 +328,11 @@ def cell_centres(workspace: Workspace, step_mm: float) -> np.ndarray:
     """
     grid = workspace.grid(step_mm)
     gx, gy = np.meshgrid(grid.xs, grid.ys)
-    return np.column_stack(
+    centres = np.column_stack(
         [cv2.resize(g, POOLED, interpolation=cv2.INTER_AREA).ravel() for g in (gx, gy)]
     )
+    centres.flags.writeable = False
+    return centres
 
 
 class CellActions(gymnasium.ActionWrapper[dict[str, Any], np.int64, np.ndarray]):
@@ -369,12 +374,6 @@ class LearnedCells(_Sampled):
     name: str = "ppo-cells"
     coverage: bool = False
     _rng: np.random.Generator | None = field(default=None, init=False, repr=False)
-    _centres: np.ndarray | None = field(default=None, init=False, repr=False)
-
-    def reset(self, workspace: Workspace, n_prior: int, rng: np.random.Generator) -> None:
-        """Start an episode; ``rng`` draws the cells."""
-        super().reset(workspace, n_prior, rng)
-        self._centres = None  # the episode's candidate grid is known at its first choice
 
     def choose(self, state: PlanningState) -> tuple[float, float]:
         """Return the next press (x, y) mm."""
@@ -385,9 +384,7 @@ class LearnedCells(_Sampled):
             cell = int(self._generator().choice(logits.size, p=weights / weights.sum()))
         else:
             cell = int(np.argmax(logits))
-        if self._centres is None:
-            self._centres = cell_centres(state.workspace, state.candidates.step_mm)
-        x, y = self._centres[cell]
+        x, y = cell_centres(state.workspace, state.candidates.step_mm)[cell]
         return float(x), float(y)
 
 
