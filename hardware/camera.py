@@ -19,6 +19,7 @@ import numpy as np
 
 from palpate.explore.errors import ConfigurationError, DataError, RigError
 from palpate.hardware.calibration import CameraSettings
+from palpate.hardware.interrupts import sliced
 
 __all__ = [
     "CameraError",
@@ -185,7 +186,7 @@ class LatestFrame:
                 remaining = deadline - self._clock()
                 if remaining <= 0:
                     raise CameraError(f"no fresh camera frame within {timeout_s:g} s")
-                self._cond.wait(remaining)
+                self._cond.wait(sliced(remaining))
 
 
 def _open_capture(device: int | str) -> cv2.VideoCapture:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from palpate.explore.errors import ConfigurationError, DataError, RigError
+from palpate.hardware.interrupts import wait_event
 
 __all__ = [
     "DEFAULT_TIMEOUT_S",
@@ -148,17 +149,18 @@ def _run_bounded(
     model: DepthModel, frame: np.ndarray, reference: np.ndarray, timeout_s: float, name: str
 ) -> Any:
     outcome: list[Any] = []
+    finished = threading.Event()
 
     def run() -> None:
         try:
             outcome.append((True, model(frame, reference)))
         except BaseException as error:  # handed to the caller's thread, raised there
             outcome.append((False, error))
+        finally:
+            finished.set()
 
-    worker = threading.Thread(target=run, name="depth-model", daemon=True)
-    worker.start()
-    worker.join(timeout_s)
-    if not outcome:
+    threading.Thread(target=run, name="depth-model", daemon=True).start()
+    if not wait_event(finished, timeout_s):
         raise DepthModelTimeout(
             f"depth model {name} took longer than its {timeout_s:g} s limit "
             "([depth] timeout_s in the calibration file)"

@@ -8,10 +8,8 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import signal
-import threading
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,6 +42,7 @@ from palpate.hardware.errors import (
 )
 from palpate.hardware.frames import Point
 from palpate.hardware.grbl.controller import GrblController
+from palpate.hardware.interrupts import deferred_interrupts
 from palpate.hardware.motion import Profile, axis_limited
 from palpate.hardware.preflight import (
     axis_limits,
@@ -173,7 +172,7 @@ class CncRig(RigBase):
                 after_s=self._clock(), timeout_s=self.calibration.camera.capture_timeout_s
             )
         except GrblAlarm as error:  # a camera that reads the position (synthetic) met an alarm
-            with _deferred_interrupts():
+            with deferred_interrupts():
                 self._halt(homing=False)
             if not error.position_lost:
                 raise
@@ -205,7 +204,7 @@ class CncRig(RigBase):
             self._rise_to_safe_z()
         except BaseException as error:
             # Ctrl-C, a timeout or an error while homing or rising: nothing may keep moving.
-            with _deferred_interrupts():
+            with deferred_interrupts():
                 self._halt(homing=homing)
             if isinstance(error, GrblAlarm) and error.position_lost:
                 # A failed homing cycle (ALARM:6-9) or a limit hit on the way up.
@@ -464,7 +463,7 @@ class CncRig(RigBase):
     def _recover(self, error: BaseException, alarms: int, resets: int) -> None:
         """Stop the machine after ``error``; raise `PositionLost` (from it) if position is lost."""
         log.info("stopping the machine after %s: %s", type(error).__name__, error)
-        with _deferred_interrupts():
+        with deferred_interrupts():
             lost = self._stop(alarms, resets)
         if lost is None:
             return
@@ -652,24 +651,3 @@ def _trust_reason(reason: str | None) -> str | None:
 def _alarm_text(code: int | None) -> str:
     """``ALARM:3 (Reset while in motion. ...)``: an alarm with its meaning."""
     return "an alarm" if code is None else f"ALARM:{code} ({alarm_meaning(code)})"
-
-
-@contextlib.contextmanager
-def _deferred_interrupts() -> Iterator[None]:
-    """Hold back Ctrl-C while the machine is being stopped (only possible in the main thread)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def note(signum: int, frame: Any) -> None:
-        log.warning("still stopping the machine safely; the run ends once it has stopped")
-
-    try:
-        previous = signal.signal(signal.SIGINT, note)
-    except ValueError:
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)

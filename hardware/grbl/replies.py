@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from palpate.hardware.errors import GrblTimeout
 from palpate.hardware.grbl.lines import BuildInfo
+from palpate.hardware.interrupts import wait_event
 
 __all__ = ["FirmwareInfo", "Pending", "Reply", "ResetReport"]
 
@@ -94,7 +95,7 @@ class Pending:
             GrblTimeout: When GRBL did not answer in time.
             GrblError, GrblAlarm, BoardReset, LinkLost: When the command failed.
         """
-        if not self._done.wait(timeout_s):
+        if not wait_event(self._done, timeout_s):
             raise GrblTimeout(f"GRBL did not answer {self.line!r} within {timeout_s:g} s")
         if self._error is not None:
             raise self._error

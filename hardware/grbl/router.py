@@ -29,6 +29,7 @@ from palpate.hardware.grbl.lines import (
     parse_status,
 )
 from palpate.hardware.grbl.replies import Pending
+from palpate.hardware.interrupts import sliced
 
 __all__ = ["LineRouter"]
 
@@ -93,7 +94,7 @@ class LineRouter:
             remaining = deadline - self._clock()
             if remaining <= 0:
                 return False
-            self.changed.wait(remaining)
+            self.changed.wait(sliced(remaining))
         return True
 
     def await_reset_invitation(self, limit_s: float) -> bool:

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import signal
 import threading
 import time
@@ -24,7 +23,7 @@ from palpate.hardware.emulator.board import RIG_DEFAULT_SETTINGS, Faults
 from palpate.hardware.errors import GrblAlarm, GrblTimeout, PositionLost
 from palpate.hardware.motion import Move as MotionMove
 from palpate.hardware.motion import Profile, axis_limited
-from palpate.hardware.rig import _deferred_interrupts, workspace_position
+from palpate.hardware.rig import workspace_position
 from palpate.hardware.synthetic import SyntheticFrameSource, SyntheticSensor, depth_from_frames
 from tests.hardware.helpers import Beads, board, connect
 
@@ -280,13 +279,6 @@ def test_close_releases_everything_and_is_idempotent(calibration):
     rig.close()
     rig.close()
     assert rig._grbl.link_lost is False and rig._grbl._port is None
-
-
-def test_ctrl_c_is_held_back_while_the_machine_is_being_stopped():
-    before = signal.getsignal(signal.SIGINT)
-    with _deferred_interrupts():
-        os.kill(os.getpid(), signal.SIGINT)  # noted in the log, not raised
-    assert signal.getsignal(signal.SIGINT) is before
 
 
 def _wait(predicate, timeout: float = 2.0) -> bool:
