@@ -630,3 +630,35 @@ def test_site_maps_scores_every_episode_once_and_reads_the_scores_back(monkeypat
         "plates-1/lines-0/raster/s0",
         "plates-1/lines-0/random/s0",
     ]
+
+
+def test_lone_coverage_reads_each_lone_episodes_presses_and_beads(monkeypatch, tmp_path):
+    from palpate.explore.method.catalog import PolicySpec
+    from palpate.explore.method.settings import Budget, EpisodeSettings
+    from palpate.explore.sweeps.bounds import first_reaching, hole_shares
+    from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
+    from palpate.sim.families import generate_family
+    from palpate.sim.params import measured_footprint
+    from palpate.sim.plate import BeadConfiguration
+    from palpate.sim.rig import sim_rig
+
+    lone = _load("lone_coverage", monkeypatch)
+    plates = {"single-0": generate_family("single", 5).to_text()}
+    plates["lines-0"] = generate_family("lines", 3).to_text()  # not a lone plate: left out
+    settings = EpisodeSettings(metric_step_mm=1.0, save_images=False)
+    plan = SweepPlan(plates, [PolicySpec("raster")], range(1), Budget(2, 2, 2), settings)
+    run_sweep(plan, tmp_path / "plates", sim_rig, engine="inline")
+    (episode,) = lone.lone_episodes(tmp_path / "plates", "paper")
+    assert (episode.family, episode.policy, episode.beads) == ("single", "raster", 1)
+    directory = tmp_path / "plates" / "episodes" / "single-0" / "raster" / "s0"
+    presses, _ = lone._presses(directory)
+    assert presses.shape == (6, 2)
+    bead = BeadConfiguration.parse(plates["single-0"]).centres_mm()
+    footprint = measured_footprint(12.0, "paper")
+    np.testing.assert_allclose(episode.distances[:, 0], np.hypot(*(presses - bead[0]).T))
+    check = lone.felt_check([episode], footprint)  # six presses: no bin holds enough
+    assert check[:2] == [check[0], "|---|---|---|---|---|"] and len(check) == 2
+    holes = hole_shares(footprint, presses, lone._holes(lone.PlateGeometry()))
+    assert episode.anywhere == first_reaching(holes.mean(axis=1))  # one bead: the mean share
+    assert episode.bound == pytest.approx(340 / 3.11 * 0.5, rel=0.01)
+    assert (episode.felt is None) == (episode.first_felt[0] is None)

@@ -15,7 +15,13 @@ from palpate.explore.errors import ConfigurationError
 from palpate.explore.method.coverage import Coverage, PressOutcome
 from palpate.explore.method.footprint import Footprint
 
-__all__ = ["SoftCoverage", "felt_probability", "miss_probability", "posterior_presence"]
+__all__ = [
+    "SoftCoverage",
+    "felt_at",
+    "felt_probability",
+    "miss_probability",
+    "posterior_presence",
+]
 
 # No press rules an object out for certain: the measured curve's 96 of 96 at the axis is a sample.
 _MOST_FELT = 0.99
@@ -32,7 +38,12 @@ def felt_probability(footprint: Footprint, points: np.ndarray, sites: np.ndarray
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     sites = np.asarray(sites, dtype=float).reshape(-1, 2)
     d = np.hypot(points[:, None, 0] - sites[None, :, 0], points[:, None, 1] - sites[None, :, 1])
-    return np.minimum(np.asarray(footprint.probability(d), dtype=float), _MOST_FELT)
+    return felt_at(footprint, d)
+
+
+def felt_at(footprint: Footprint, distance_mm: np.ndarray) -> np.ndarray:
+    """P(a press feels an object ``distance_mm`` away), capped below 1, in its shape."""
+    return np.minimum(np.asarray(footprint.probability(distance_mm), dtype=float), _MOST_FELT)
 
 
 def miss_probability(footprint: Footprint, points: np.ndarray, sites: np.ndarray) -> np.ndarray:

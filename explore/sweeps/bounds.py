@@ -11,14 +11,21 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import csr_array
+from scipy.spatial import cKDTree
 
 from palpate.explore.method.footprint import Footprint
+from palpate.explore.method.soft_coverage import felt_at, felt_probability
 from palpate.explore.sweeps.summaries import EpisodeSummary
 
 __all__ = [
     "FamilyReach",
+    "all_felt_chance",
     "coverage_bound",
     "family_of",
+    "first_reaching",
+    "greedy_design",
+    "hole_shares",
     "holes_per_press",
     "holes_within",
     "presses_to",
@@ -78,6 +85,80 @@ def coverage_bound(presses: int, holes: int, per_press: float) -> float:
     if holes <= 0:
         return math.nan
     return min(1.0, presses * per_press / holes)
+
+
+def hole_shares(footprint: Footprint, presses: np.ndarray, holes: np.ndarray) -> np.ndarray:
+    """``(k, N)``: after each of k presses, P(one of them so far felt an object at each hole).
+
+    ``1 - prod (1 - P(felt | d))`` over the presses, from the measured footprint (capped below 1,
+    as `soft_coverage` caps it): what the presses looked at, whatever they felt.
+
+    Args:
+        footprint: The sensor's measured P(felt | d).
+        presses: ``(k, 2)`` press positions in the order pressed, mm.
+        holes: ``(N, 2)`` hole centres, mm.
+    """
+    felt = felt_probability(footprint, presses, holes)
+    return 1.0 - np.cumprod(1.0 - felt, axis=0)
+
+
+def all_felt_chance(shares: np.ndarray, beads: int) -> np.ndarray:
+    """``(k,)``: P(``beads`` objects at distinct holes drawn uniformly were all felt), per row.
+
+    The mean over every set of ``beads`` holes of the product of their shares: the elementary
+    symmetric polynomial of the row's shares over ``C(N, beads)``. It is what a search order
+    is worth on lone beads whose holes it cannot know, free of where one plate's beads happen
+    to lie.
+
+    Args:
+        shares: ``(k, N)`` per-hole shares after each press (`hole_shares`).
+        beads: How many beads the plate holds.
+    """
+    shares = np.atleast_2d(np.asarray(shares, dtype=float))
+    if beads <= 0:
+        return np.ones(shares.shape[0])
+    sums = np.zeros((shares.shape[0], beads + 1))
+    sums[:, 0] = 1.0
+    for column in shares.T:
+        # The right side is taken before the update, so each hole enters a product once.
+        sums[:, 1:] += column[:, None] * sums[:, :-1]
+    return sums[:, beads] / math.comb(shares.shape[1], beads)
+
+
+def greedy_design(
+    footprint: Footprint, candidates: np.ndarray, holes: np.ndarray, presses: int
+) -> np.ndarray:
+    """``(presses, 2)``: each press where it looks at the most of what is still unlooked-at.
+
+    The greedy order of a search that feels nothing: press ``j`` maximizes the sum over holes of
+    ``P(felt | d) x P(missed so far)``. A design to set the policies beside, not a bound: the
+    coverage it reaches is submodular, so greedy is near the best design, not at it.
+
+    Args:
+        footprint: The sensor's measured P(felt | d).
+        candidates: ``(C, 2)`` where a press may go, mm.
+        holes: ``(N, 2)`` hole centres, mm.
+        presses: How many presses.
+    """
+    reach = float(footprint.offsets_mm[-1])
+    near = cKDTree(holes).query_ball_point(candidates, reach)
+    rows = np.repeat(np.arange(len(candidates)), [len(n) for n in near])
+    columns = np.concatenate([np.asarray(n, dtype=int) for n in near])
+    felt = felt_at(footprint, np.hypot(*(candidates[rows] - holes[columns]).T))
+    matrix = csr_array((felt, (rows, columns)), shape=(len(candidates), len(holes)))
+    miss, chosen = np.ones(len(holes)), []
+    for _ in range(presses):
+        best = int(np.argmax(matrix @ miss))
+        chosen.append(best)
+        row = matrix[[best]].toarray()[0]
+        miss *= 1.0 - row
+    return candidates[chosen]
+
+
+def first_reaching(values: np.ndarray, level: float = 0.5) -> int | None:
+    """The first press count (1-based) at which ``values`` reaches ``level``; None if never."""
+    hits = np.flatnonzero(np.asarray(values, dtype=float) >= level)
+    return int(hits[0]) + 1 if hits.size else None
 
 
 def presses_to(summary: EpisodeSummary, metric: str, level: float) -> int | None:

@@ -1,3 +1,4 @@
+import itertools
 import math
 from types import SimpleNamespace
 
@@ -5,9 +6,14 @@ import numpy as np
 import pytest
 
 from palpate.explore.method.footprint import Footprint
+from palpate.explore.method.soft_coverage import felt_probability
 from palpate.explore.sweeps.bounds import (
+    all_felt_chance,
     coverage_bound,
     family_of,
+    first_reaching,
+    greedy_design,
+    hole_shares,
     holes_per_press,
     holes_within,
     presses_to,
@@ -76,3 +82,64 @@ def test_presses_to_a_level_and_the_reach_of_a_family():
 def test_family_names():
     assert family_of("rings-1") == "rings" and family_of("polyomino-0") == "polyomino"
     assert family_of("c01") == "bundled" and family_of("my-plate") == "bundled"
+
+
+def _halving_footprint() -> Footprint:
+    """P(felt) 0.8 out to 4 mm, 0.5 at 6 mm, nothing past 8 mm."""
+    return Footprint((0.0, 4.0, 6.0, 8.0), (0.8, 0.8, 0.5, 0.0), 12.0)
+
+
+def test_hole_shares_are_what_the_presses_so_far_looked_at():
+    holes = np.array([[0.0, 0.0], [6.0, 0.0], [20.0, 0.0]])
+    presses = np.array([[0.0, 0.0], [0.0, 0.0], [6.0, 6.0]])
+    shares = hole_shares(_halving_footprint(), presses, holes)
+    far = np.hypot(6.0, 6.0)  # beyond 8 mm: the third press reaches no hole
+    assert far > 8.0
+    np.testing.assert_allclose(shares[0], [0.8, 0.5, 0.0])
+    np.testing.assert_allclose(shares[1], [1 - 0.2**2, 1 - 0.5**2, 0.0])
+    # the third press is 6 mm from the second hole
+    np.testing.assert_allclose(shares[2], [1 - 0.2**2, 1 - 0.5**3, 0.0])
+
+
+def test_all_felt_chance_is_the_mean_product_over_sets_of_distinct_holes():
+    rng = np.random.default_rng(4)
+    shares = rng.uniform(0, 1, (3, 9))
+    for beads in (1, 2, 4, 9):
+        brute = [
+            np.mean([np.prod(row[list(c)]) for c in itertools.combinations(range(9), beads)])
+            for row in shares
+        ]
+        np.testing.assert_allclose(all_felt_chance(shares, beads), brute, rtol=1e-12)
+    np.testing.assert_allclose(all_felt_chance(shares, 1), shares.mean(axis=1))
+    assert all_felt_chance(shares, 0).tolist() == [1.0, 1.0, 1.0]
+    assert all_felt_chance(np.ones((1, 340)), 8)[0] == pytest.approx(1.0)
+
+
+def test_first_reaching_a_level():
+    assert first_reaching(np.array([0.1, 0.4, 0.5, 0.9])) == 3
+    assert first_reaching(np.array([0.1, 0.4]), 0.5) is None
+    assert first_reaching(np.array([0.7]), 0.5) == 1
+
+
+def test_the_greedy_design_presses_between_four_holes_first():
+    holes = np.array([[0.0, 0.0], [PITCH, 0.0], [0.0, PITCH], [PITCH, PITCH]])
+    reach_four = Footprint((0.0, 6.1, 6.2, 20.0), (0.9, 0.9, 0.0, 0.0), 12.0)
+    ticks = np.arange(0.0, PITCH + 1e-9, PITCH / 4)
+    candidates = np.stack(np.meshgrid(ticks, ticks), axis=-1).reshape(-1, 2)
+    design = greedy_design(reach_four, candidates, holes, 2)
+    # 4 x 0.9 at the centre, then 4 x 0.9 x 0.1 there again against 0.09 at a hole
+    np.testing.assert_allclose(design, [[PITCH / 2, PITCH / 2]] * 2)
+
+
+def test_the_greedy_design_matches_a_dense_greedy_search():
+    rng = np.random.default_rng(7)
+    holes = rng.uniform(0, 40, (25, 2))
+    candidates = rng.uniform(0, 40, (300, 2))
+    footprint = _halving_footprint()
+    felt = felt_probability(footprint, candidates, holes)  # every pair, no neighbour search
+    miss, expected = np.ones(len(holes)), []
+    for _ in range(12):
+        best = int(np.argmax(felt @ miss))
+        expected.append(candidates[best])
+        miss *= 1 - felt[best]
+    np.testing.assert_allclose(greedy_design(footprint, candidates, holes, 12), expected)
