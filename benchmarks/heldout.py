@@ -13,9 +13,10 @@ single and sparse plates) into its own directory, results file and BENCHMARKS.md
 default ``--set new`` is the fresh set's run as it was. ``--set fourth`` runs the fourth
 (`fourth_heldout_set()`, `FOURTH_HELDOUT_SEED`, the third's make-up) likewise, ``--set fifth``
 the fifth (`fifth_heldout_set()`: run it with ``--per-family 3 --lone 12``, three times the
-fourth's plates). ``--empty-first N`` starts the empty plate's rig seeds at N: seeds 0-29 replay
-the same episodes in every set. ``--foam reference``
-runs a set under the `reference` foam calibration (`palpate.sim.calibration`; the rig reports that
+fourth's plates), ``--set sixth`` the sixth (`sixth_heldout_set()`, the fifth's make-up on a new
+seed, after the footprint was measured again). ``--empty-first N`` starts the empty plate's rig
+seeds at N: seeds 0-29 replay the same episodes in every set. ``--foam reference`` runs a set
+under the `reference` foam calibration (`palpate.sim.calibration`; the rig reports that
 calibration's footprint, which the policies read, and the coverage bound uses it) into its own
 directory, results file and block; the default `paper` calibration's stay as they were.
 ``--families single,sparse`` runs only those families' plates (and the empty plate only if it is
@@ -57,12 +58,14 @@ from palpate.sim.families import (
     FIFTH_HELDOUT_SEED,
     FOURTH_HELDOUT_SEED,
     NEW_HELDOUT_SEED,
+    SIXTH_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
     fifth_heldout_set,
     fourth_heldout_set,
     generate_family,
     lone_heavy_set,
     new_heldout_set,
+    sixth_heldout_set,
     third_heldout_set,
 )
 from palpate.sim.params import measured_footprint
@@ -141,6 +144,17 @@ SETS = {
         ROOT / "benchmarks" / "results" / "heldout-fifth.json",
         ROOT / "runs" / "heldout-fifth",
         "benchmarks/heldout.py --set fifth",
+    ),
+    "sixth": HeldoutSet(
+        "sixth",
+        SIXTH_HELDOUT_SEED,
+        sixth_heldout_set,
+        "The sixth held-out set (`sixth_heldout_set()`, the fifth set's make-up, after the "
+        "footprint was measured again",
+        ("proposed", "random", "raster"),
+        ROOT / "benchmarks" / "results" / "heldout-sixth.json",
+        ROOT / "runs" / "heldout-sixth",
+        "benchmarks/heldout.py --set sixth",
     ),
     # The third set's make-up drawn from the development seed: a tuning plate set that runs
     # this script end to end (the held-out seeds' plates stay unseen).

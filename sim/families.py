@@ -21,6 +21,7 @@ __all__ = [
     "FOURTH_HELDOUT_SEED",
     "HELDOUT_SEED",
     "NEW_HELDOUT_SEED",
+    "SIXTH_HELDOUT_SEED",
     "THIRD_HELDOUT_SEED",
     "family_set",
     "fifth_heldout_set",
@@ -28,6 +29,7 @@ __all__ = [
     "generate_family",
     "lone_heavy_set",
     "new_heldout_set",
+    "sixth_heldout_set",
     "third_heldout_set",
 ]
 
@@ -51,6 +53,10 @@ FOURTH_HELDOUT_SEED = 57_721
 # three times its plates (`fifth_heldout_set`), as 16 plates let where the raster happens to start
 # decide the early checkpoints.
 FIFTH_HELDOUT_SEED = 27_182
+# The seed of the sixth held-out set (issue 19's fifth fresh round), chosen before any plate of it
+# was drawn, after the sensor's footprint was measured again with three times the presses and no
+# method changed: the fifth set's make-up (`sixth_heldout_set`), so the two read side by side.
+SIXTH_HELDOUT_SEED = 31_415
 
 # 5 x 5 capitals, drawn top row first; "#" is a bead.
 _FONT = {
@@ -319,6 +325,13 @@ def fifth_heldout_set(
     Twelve single and twelve sparse plates, three of every other family: 48 plates.
     """
     return lone_heavy_set(FIFTH_HELDOUT_SEED, per_family, lone_per_family)
+
+
+def sixth_heldout_set(
+    per_family: int = 3, lone_per_family: int = 12
+) -> dict[str, BeadConfiguration]:
+    """The sixth held-out set: `lone_heavy_set` under `SIXTH_HELDOUT_SEED`, the fifth's make-up."""
+    return lone_heavy_set(SIXTH_HELDOUT_SEED, per_family, lone_per_family)
 
 
 def lone_heavy_set(

@@ -489,6 +489,10 @@ def test_heldout_fourth_set_and_the_reference_calibration_have_their_own_runs_an
     assert reference.out != fourth.out and reference.results != fourth.results
     assert reference.results.name == "heldout-fourth-reference.json"
     assert reference.seed == fourth.seed and reference.methods == fourth.methods
+    sixth, fifth = heldout.SETS["sixth"], heldout.SETS["fifth"]
+    assert sixth.seed not in {s.seed for name, s in heldout.SETS.items() if name != "sixth"}
+    assert list(sixth.draw(3, 12)) == list(fifth.draw(3, 12))  # the fifth's make-up
+    assert sixth.out != fifth.out and sixth.results.name == "heldout-sixth.json"
 
 
 def test_heldout_families_run_a_part_of_a_set_into_its_own_run_and_block(monkeypatch):

@@ -10,6 +10,7 @@ from palpate.sim.families import (
     FOURTH_HELDOUT_SEED,
     HELDOUT_SEED,
     NEW_HELDOUT_SEED,
+    SIXTH_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
     family_set,
     fifth_heldout_set,
@@ -17,6 +18,7 @@ from palpate.sim.families import (
     generate_family,
     lone_heavy_set,
     new_heldout_set,
+    sixth_heldout_set,
     third_heldout_set,
 )
 
@@ -146,3 +148,12 @@ def test_the_fifth_held_out_set_is_a_new_seed_with_three_times_the_fourths_plate
     assert all(families.count(f) == 3 for f in others) and len(fifth) == 48 + 1  # one empty
     fourth = fourth_heldout_set()
     assert all(fifth[name] != fourth[name] for name in fourth if not name.startswith("empty"))
+
+
+def test_the_sixth_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
+    seen = (HELDOUT_SEED, NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, FOURTH_HELDOUT_SEED)
+    assert SIXTH_HELDOUT_SEED not in (*seen, FIFTH_HELDOUT_SEED, 1, 2, 7, 1729)
+    sixth, fifth = sixth_heldout_set(), fifth_heldout_set()
+    assert list(sixth) == list(fifth)  # the same families and counts, in the same order
+    assert all(sixth[name] == c for name, c in lone_heavy_set(SIXTH_HELDOUT_SEED, 3, 12).items())
+    assert all(sixth[name] != fifth[name] for name in fifth if not name.startswith("empty"))
