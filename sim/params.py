@@ -236,29 +236,37 @@ def _check_float(name: str, value: object, signed: bool = False) -> None:
 
 
 # Each calibration's footprint, measured by benchmarks/footprint.py (results/footprint.json;
-# with --foam reference, results/footprint_reference.json): presses felt a lone bead (of 96 per
-# offset: 32 noise seeds x 3 directions) at offsets 0, 0.5, ..., 10 mm from the press axis, by
-# press depth (mm). Paper: below 11 mm the sensor barely feels a bead; its 12 mm press feels one
-# out to about 5 mm for sure and 6.8 mm half the time.
-_FOOTPRINT_PRESSES = 96
+# with --foam reference, results/footprint_reference.json): presses felt a lone bead (of 288 per
+# offset: 96 noise seeds x 3 directions; 32 seeds left P(felt) at 6 mm, where a press between four
+# holes sits, 0.05 low) at offsets 0, 0.5, ..., 10 mm from the press axis, by press depth (mm).
+# Paper: below 11 mm the sensor barely feels a bead; its 12 mm press feels one out to about
+# 5.2 mm for sure and 6.9 mm half the time.
+_FOOTPRINT_PRESSES = 288
 _FOOTPRINT_STEP_MM = 0.5
+# fmt: off
 _FOOTPRINT_FELT: dict[str, dict[float, tuple[int, ...]]] = {
     "paper": {
-        8.0: (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0),
-        10.0: (1, 4, 3, 3, 1, 2, 0, 0, 0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 0),
-        11.0: (85, 81, 82, 75, 69, 74, 53, 44, 35, 20, 17, 7, 2, 2, 1, 0, 0, 0, 0, 0, 0),
-        12.0: (96, 96, 96, 95, 96, 96, 96, 96, 95, 94, 92, 86, 75, 58, 41, 19, 12, 0, 0, 0, 0),
-        12.5: (96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 95, 91, 86, 69, 46, 17, 6, 3, 0),
+        8.0: (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0),
+        10.0: (13, 9, 8, 5, 1, 3, 3, 1, 0, 0, 1, 1, 0, 1, 1, 0, 0, 0, 1, 0, 0),
+        11.0: (233, 235, 244, 226, 216, 199, 165, 124, 114, 67, 40, 28, 8, 6, 2, 0, 0, 0, 1, 0, 0),
+        12.0: (288, 288, 288, 287, 288, 288, 288, 288, 286, 282, 281, 260, 239, 180, 133, 57, 30, 7,
+            4, 0, 0),
+        12.5: (288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 285, 278, 255, 210, 142,
+            50, 28, 5, 3),
     },
     # Wider: its 12 mm press is sure out to 7.2 mm and feels a bead half the time at 8.2 mm.
     "reference": {
         8.0: (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
-        10.0: (28, 26, 21, 21, 14, 17, 3, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
-        11.0: (96, 96, 96, 95, 96, 96, 96, 96, 94, 94, 77, 59, 33, 14, 5, 0, 0, 0, 0, 0, 0),
-        12.0: (96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 95, 86, 65, 23, 3, 0, 0),
-        12.5: (96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 96, 95, 87, 66, 24, 4),
+        10.0: (97, 87, 72, 71, 41, 40, 18, 7, 4, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
+        11.0: (288, 288, 288, 287, 288, 288, 287, 285, 282, 272, 227, 185, 110, 40, 18, 0, 0, 0, 0,
+            0, 0),
+        12.0: (288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 285, 258, 195,
+            70, 18, 0, 0),
+        12.5: (288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 287,
+            265, 188, 77, 15),
     },
 }
+# fmt: on
 FOOTPRINT_DEPTHS_MM = tuple(_FOOTPRINT_FELT[DEFAULT_CALIBRATION])
 
 

@@ -408,8 +408,8 @@ def test_policies_bounds_table_has_a_row_per_family_and_policy(tmp_path, monkeyp
         "| random",
     ]
     bundled = rows[1].split(" | ")
-    # bound at +8: the benchmark's 8 prior presses and 8 more, x 3.11 holes / 340
-    assert bundled[2] == f"{16 * 3.1102558432119904 / 340:.2f}"
+    # bound at +8: the benchmark's 8 prior presses and 8 more, x 3.30 holes / 340
+    assert bundled[2] == f"{16 * 3.3023874787485124 / 340:.2f}"
     assert all(cell.count("/") == 3 for cell in rows[4].split(" | ")[1:])  # "n (a/b) / n (a/b)"
 
 
@@ -664,5 +664,5 @@ def test_lone_coverage_reads_each_lone_episodes_presses_and_beads(monkeypatch, t
     assert check[:2] == [check[0], "|---|---|---|---|---|"] and len(check) == 2
     holes = hole_shares(footprint, presses, lone._holes(lone.PlateGeometry()))
     assert episode.anywhere == first_reaching(holes.mean(axis=1))  # one bead: the mean share
-    assert episode.bound == pytest.approx(340 / 3.11 * 0.5, rel=0.01)
+    assert episode.bound == pytest.approx(340 / 3.30 * 0.5, rel=0.01)
     assert (episode.felt is None) == (episode.first_felt[0] is None)

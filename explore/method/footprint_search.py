@@ -33,13 +33,13 @@ log = logging.getLogger(__name__)
 
 # The footprint a policy falls back on when the rig reports none (`Rig.footprint` is None: a
 # live rig that `rig calibrate` has not measured, a rig of one's own): the testbed's `paper`
-# calibration at its 12 mm press (benchmarks/footprint.py, 96 presses an offset, 0-10 mm in
+# calibration at its 12 mm press (benchmarks/footprint.py, 288 presses an offset, 0-10 mm in
 # 0.5 mm steps). The method may not import the testbed; a test keeps this equal to
 # `palpate.sim.params.measured_footprint(12.0)`.
 DEFAULT_FOOTPRINT = Footprint.from_counts(
     [0.5 * k for k in range(21)],
-    (96, 96, 96, 95, 96, 96, 96, 96, 95, 94, 92, 86, 75, 58, 41, 19, 12, 0, 0, 0, 0),
-    [96] * 21,
+    (288, 288, 288, 287, 288, 288, 288, 288, 286, 282, 281, 260, 239, 180, 133, 57, 30, 7, 4, 0, 0),
+    [288] * 21,
     12.0,
 )
 

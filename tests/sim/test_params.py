@@ -33,7 +33,7 @@ def test_the_default_press_feels_a_bead_out_to_about_five_mm():
     footprint = measured_footprint()
     assert footprint.press_depth_mm == 12.0
     assert 4.5 < footprint.clear_radius_mm(0.05) < footprint.radius_at(0.5) < 8.0
-    assert footprint.probability(9.0) == 0.0
+    assert footprint.probability(9.5) == 0.0  # 4 of 288 presses at 9 mm, none beyond
     with pytest.raises(ConfigurationError, match=r"measured at 8, 10, 11, 12, 12\.5 mm"):
         measured_footprint(9.0)
 

@@ -162,13 +162,13 @@ def test_cover_first_presses_every_tile_before_a_second_look():
 # ------------------------------------------------------------- the footprint travels with the rig
 
 # search-footprint's first 24 presses on `lone_heavy_set(7, 1, 4)["clusters-0"]`, rig seed 0,
-# policy seed 0, recorded before the footprint came from the rig (the paper calibration's curve
-# was then a copy in the method, `DEFAULT_FOOTPRINT`).
+# policy seed 0, recorded when the footprint was measured again (288 presses an offset); the
+# rig's curve and the method's copy, `DEFAULT_FOOTPRINT`, give the same presses.
 PAPER_PRESSES = [
-    (14.0, 62.2), (167.0, 79.2), (158.5, 79.2), (184.0, 79.2), (201.0, 79.2), (175.5, 62.2),
-    (192.5, 62.2), (286.0, 11.2), (277.5, 11.2), (286.0, 28.2), (277.5, 28.2), (286.0, 45.2),
-    (269.0, 45.2), (286.0, 62.2), (269.0, 62.2), (286.0, 79.2), (82.0, 11.2), (73.5, 79.2),
-    (14.0, 11.2), (133.0, 11.2), (116.0, 11.2), (82.0, 45.2), (99.0, 53.7), (184.0, 11.2),
+    (14.0, 62.2), (167.0, 79.2), (286.0, 11.2), (99.0, 11.2), (201.0, 11.2), (260.5, 79.2),
+    (90.5, 79.2), (150.0, 28.2), (218.0, 45.2), (99.0, 62.2), (116.0, 11.2), (116.0, 79.2),
+    (116.0, 19.7), (158.5, 79.2), (150.0, 45.2), (133.0, 36.7), (124.5, 36.7), (141.5, 53.7),
+    (14.0, 11.2), (150.0, 23.95), (141.5, 23.95), (162.75, 36.7), (171.25, 36.7), (167.0, 49.45),
 ]  # fmt: skip
 
 
@@ -186,7 +186,7 @@ def _sim_episode(calibration, budget):
     return result, policy.policy
 
 
-def test_under_the_paper_calibration_search_footprint_presses_as_before():
+def test_under_the_paper_calibration_search_footprint_presses_as_recorded():
     result, policy = _sim_episode("paper", Budget(8, 16, 0))
     assert _presses(result).tolist() == [list(p) for p in PAPER_PRESSES]
     assert policy.episode_footprint == DEFAULT_FOOTPRINT
