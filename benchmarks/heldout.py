@@ -22,7 +22,9 @@ directory, results file and block; the default `paper` calibration's stay as the
 ``--families single,sparse`` runs only those families' plates (and the empty plate only if it is
 named), into their own directory, results file and block, with the tables of lone beads only:
 what a budget longer than the set's says of the coverage bound (the first presses are the set's
-own episodes again, press for press). A killed
+own episodes again, press for press). ``--rerun footprint96`` runs a set again after a change
+named in `RERUNS` into its own directory, results file and block (the policies that do not read
+the footprint press as they did). A killed
 run resumes where it stopped; ``--report-only`` writes the tables from the episodes finished so
 far without running any.
 """
@@ -73,6 +75,8 @@ from palpate.sim.plate import BeadConfiguration, PlateGeometry
 from palpate.sim.rig import calibrated_rig
 
 MARKS = (8, 16, 32, 64)
+# Why a set may be run again into its own run (--rerun TAG): the change each tag stands for.
+RERUNS = {"footprint96": "with the footprint measured from 288 presses an offset (was 96)"}
 AGAINST = ("raster", "random")
 METHODS = ("proposed", "random", "raster", "proposed-lse")
 LONE = ("single", "sparse")  # families of lone beads: judged against the coverage bound
@@ -183,6 +187,19 @@ def under_foam(held: HeldoutSet, foam: str) -> HeldoutSet:
         results=held.results.with_name(f"{held.results.stem}-{foam}{held.results.suffix}"),
         out=held.out.with_name(f"{held.out.name}-{foam}"),
         script=f"{held.script} --foam {foam}",
+    )
+
+
+def as_rerun(held: HeldoutSet, tag: str, why: str) -> HeldoutSet:
+    """``held`` run again after a change (``why``): its own run directory, results file and block.
+
+    The set's own run, results and block stay as they were, so the two read side by side.
+    """
+    return held._replace(
+        label=f"{held.label}; run again {why}",
+        results=held.results.with_name(f"{held.results.stem}-{tag}{held.results.suffix}"),
+        out=held.out.with_name(f"{held.out.name}-{tag}"),
+        script=f"{held.script} --rerun {tag}",
     )
 
 
@@ -511,6 +528,11 @@ def main() -> None:
     parser.add_argument("--budget", default="8,16,112", help="P,E,M (a smoke run: 8,4,4)")
     parser.add_argument("--out", type=Path, default=None, help="default: the set's")
     parser.add_argument(
+        "--rerun",
+        default="",
+        help=f"run the set again into its own run, results and block ({', '.join(RERUNS)})",
+    )
+    parser.add_argument(
         "--families", default="", help="only these families' plates (lone-bead tables only)"
     )
     parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
@@ -522,6 +544,10 @@ def main() -> None:
     )
     args = parser.parse_args()
     held_set = under_foam(SETS[args.set], args.foam)
+    if args.rerun:
+        if args.rerun not in RERUNS:
+            raise SystemExit(f"--rerun: unknown {args.rerun!r}; use one of {', '.join(RERUNS)}")
+        held_set = as_rerun(held_set, args.rerun, RERUNS[args.rerun])
     families = args.families.split(",") if args.families else []
     if families:
         held_set = only_families(held_set, families)

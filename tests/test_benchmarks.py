@@ -493,6 +493,10 @@ def test_heldout_fourth_set_and_the_reference_calibration_have_their_own_runs_an
     assert sixth.seed not in {s.seed for name, s in heldout.SETS.items() if name != "sixth"}
     assert list(sixth.draw(3, 12)) == list(fifth.draw(3, 12))  # the fifth's make-up
     assert sixth.out != fifth.out and sixth.results.name == "heldout-sixth.json"
+    again = heldout.as_rerun(fifth, "footprint96", heldout.RERUNS["footprint96"])
+    assert again.script == "benchmarks/heldout.py --set fifth --rerun footprint96"
+    assert again.results.name == "heldout-fifth-footprint96.json" and again.out != fifth.out
+    assert list(again.draw(3, 12)) == list(fifth.draw(3, 12)) and again.seed == fifth.seed
 
 
 def test_heldout_families_run_a_part_of_a_set_into_its_own_run_and_block(monkeypatch):
