@@ -26,7 +26,7 @@ import numpy as np
 from common import ROOT, commit, machine, publish
 from heldout import LONE, SETS, only_families, under_foam
 
-from palpate.explore.method.footprint import Footprint, wilson_interval
+from palpate.explore.method.footprint import Footprint
 from palpate.explore.method.soft_coverage import felt_at
 from palpate.explore.sweeps.bounds import (
     all_felt_chance,
@@ -46,6 +46,8 @@ from palpate.sim.plate import BeadConfiguration, PlateGeometry
 SCRIPT = "benchmarks/lone_coverage.py"
 CHECK_BIN_MM = 0.5  # the footprint check's distance bins
 CHECK_MIN_PRESSES = 20  # a bin with fewer presses is left out of the check
+BOOTSTRAP_DRAWS = 4000  # resamples of the beads for the check's interval
+BOOTSTRAP_SEED = 0
 GREEDY_STEP_MM = 0.5  # the greedy design's candidate grid (the policies' is 2.5 mm)
 
 
@@ -54,6 +56,7 @@ class LoneEpisode:
     """One recorded episode on a lone plate, in press counts (None: not within the episode).
 
     Attributes:
+        configuration: The plate's name.
         family: ``single`` or ``sparse``.
         policy: Policy key.
         beads: Beads on the plate.
@@ -67,6 +70,7 @@ class LoneEpisode:
         first_felt: The press index that first felt each bead (None: none did).
     """
 
+    configuration: str
     family: str
     policy: str
     beads: int
@@ -106,6 +110,7 @@ def lone_episodes(sweep_dir: Path, foam: str) -> list[LoneEpisode]:
         shares = hole_shares(footprint, presses, holes)
         episodes.append(
             LoneEpisode(
+                s.configuration,
                 family_of(s.configuration),
                 s.policy,
                 len(beads),
@@ -183,31 +188,41 @@ def felt_check(episodes: Sequence[LoneEpisode], footprint: Footprint) -> list[st
     its distance: felt if it is the first press to feel the bead. Where such a press went did not
     depend on that bead's outcome (every earlier press near it felt nothing), so the trials are
     a fair sample for any policy; later presses near a felt bead are not trials: they were made
-    knowing it.
+    knowing it. A bead's trials share its seat in its hole, so the interval resamples beads (a
+    seeded bootstrap), not presses.
     """
-    distances, felt = [], []
+    trials: dict[tuple[str, int], list[tuple[float, bool]]] = {}
     for e in episodes:
         for bead, first in enumerate(e.first_felt):
             last = len(e.distances) if first is None else first + 1
-            near = e.distances[:last, bead] <= footprint.offsets_mm[-1]
-            distances.extend(e.distances[:last, bead][near])
-            felt.extend((np.arange(last) == first)[near])
-    distances, felt = np.asarray(distances), np.asarray(felt, dtype=bool)
+            for j in range(last):
+                if e.distances[j, bead] <= footprint.offsets_mm[-1]:
+                    trials.setdefault((e.configuration, bead), []).append(
+                        (float(e.distances[j, bead]), j == first)
+                    )
     lines = [
-        "| distance to the bead | presses | felt | its Wilson 95 % interval | "
+        "| distance to the bead | presses (beads) | felt | 95 % interval, beads resampled | "
         "the footprint's P(felt) |",
         "|---|---|---|---|---|",
     ]
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
     for low in np.arange(0.0, footprint.offsets_mm[-1], CHECK_BIN_MM):
-        inside = (distances >= low) & (distances < low + CHECK_BIN_MM)
-        if inside.sum() < CHECK_MIN_PRESSES:
+        per_bead = [
+            [(d, f) for d, f in t if low <= d < low + CHECK_BIN_MM] for t in trials.values()
+        ]
+        per_bead = [t for t in per_bead if t]
+        felt = np.array([sum(f for _, f in t) for t in per_bead])
+        pressed = np.array([len(t) for t in per_bead])
+        if pressed.sum() < CHECK_MIN_PRESSES:
             continue
-        k, n = int(felt[inside].sum()), int(inside.sum())
-        low_ci, high_ci = wilson_interval(k, n)
-        predicted = float(np.mean(felt_at(footprint, distances[inside])))
+        draws = rng.integers(0, len(per_bead), (BOOTSTRAP_DRAWS, len(per_bead)))
+        shares = felt[draws].sum(axis=1) / pressed[draws].sum(axis=1)
+        low_ci, high_ci = np.percentile(shares, [2.5, 97.5])
+        distances = np.array([d for t in per_bead for d, _ in t])
+        predicted = float(np.mean(felt_at(footprint, distances)))
         lines.append(
-            f"| {low:.1f}-{low + CHECK_BIN_MM:.1f} mm | {n} | {k / n:.2f} | "
-            f"{low_ci:.2f}-{high_ci:.2f} | {predicted:.2f} |"
+            f"| {low:.1f}-{low + CHECK_BIN_MM:.1f} mm | {pressed.sum()} ({len(per_bead)}) | "
+            f"{felt.sum() / pressed.sum():.2f} | {low_ci:.2f}-{high_ci:.2f} | {predicted:.2f} |"
         )
     return lines
 
@@ -224,10 +239,11 @@ def main() -> None:
     held = under_foam(SETS[args.set], args.foam)
     if args.families:
         held = only_families(held, args.families.split(","))
-    sweep_dir = held.out / "plates"
-    if not sweep_dir.is_dir():
-        raise SystemExit(f"{sweep_dir}: no recorded runs there (run benchmarks/heldout.py first)")
-    episodes = lone_episodes(sweep_dir, args.foam)
+    # One sweep per stage of a staged run (plates-1, plates-2, ...), or one (plates).
+    sweeps = sorted(held.out.glob("plates*"))
+    if not sweeps:
+        raise SystemExit(f"{held.out}: no recorded runs there (run benchmarks/heldout.py first)")
+    episodes = [e for sweep in sweeps for e in lone_episodes(sweep, args.foam)]
     longest = max(e.distances.shape[0] for e in episodes)
     greedy = greedy_reach(args.foam, [e.beads for e in episodes], longest)
     script = f"{SCRIPT} --set {args.set}" + (f" --foam {args.foam}" if args.foam != "paper" else "")
@@ -235,7 +251,7 @@ def main() -> None:
         f"Written by `{SCRIPT}` at commit `{commit()}`; machine: {machine()}.",
         "",
         f"{held.label}): {len(episodes)} episodes on lone plates, read from "
-        f"`{sweep_dir.relative_to(ROOT)}`; the footprint is the `{args.foam}` calibration's. "
+        f"`{held.out.relative_to(ROOT)}`; the footprint is the `{args.foam}` calibration's. "
         "Each cell: median presses (episodes that got there), its ratio to the bound; an episode "
         "that never got there counts as beyond the budget.",
         "",

@@ -665,7 +665,7 @@ def test_lone_coverage_reads_each_lone_episodes_presses_and_beads(monkeypatch, t
     footprint = measured_footprint(12.0, "paper")
     np.testing.assert_allclose(episode.distances[:, 0], np.hypot(*(presses - bead[0]).T))
     check = lone.felt_check([episode], footprint)  # six presses: no bin holds enough
-    assert check[:2] == [check[0], "|---|---|---|---|---|"] and len(check) == 2
+    assert check[1] == "|---|---|---|---|---|" and len(check) == 2
     holes = hole_shares(footprint, presses, lone._holes(lone.PlateGeometry()))
     assert episode.anywhere == first_reaching(holes.mean(axis=1))  # one bead: the mean share
     assert episode.bound == pytest.approx(340 / 3.30 * 0.5, rel=0.01)
