@@ -5,7 +5,7 @@ offsets 0-10 mm from a lone bead and from a bead with neighbours, along a row, a
 diagonal, at several press depths and noise seeds; and presses on bare foam for the
 false-positive rate. Writes benchmarks/results/footprint.json and benchmarks/figures/footprint.png.
 
-    nice -n 10 .venv/bin/python benchmarks/footprint.py [--seeds 32] [--depths 8,10,11,12,12.5]
+    nice -n 10 .venv/bin/python benchmarks/footprint.py [--seeds 96] [--depths 8,10,11,12,12.5]
         [--foam paper|reference]
 
 ``--foam`` measures another calibration of the contact model (`palpate.sim.calibration`); its
@@ -198,7 +198,7 @@ def radii(footprint: Footprint) -> dict[str, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=32, help="noise seeds per offset (32)")
+    parser.add_argument("--seeds", type=int, default=96, help="noise seeds per offset (96)")
     parser.add_argument("--depths", default="8,10,11,12,12.5", help="press depths, mm")
     parser.add_argument("--foam-presses", type=int, default=40, help="bare-foam presses per seed")
     parser.add_argument("--foam", default=DEFAULT_CALIBRATION, help="contact calibration (paper)")
