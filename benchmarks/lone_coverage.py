@@ -3,10 +3,11 @@
 A held-out set's lone plates hold one to eight beads each, so the median presses until every bead
 is found, over a dozen plates, moves with where those few beads lie. This script reads the
 recorded presses of a held-out run's single and sparse plates and gives, per family and policy,
-against the coverage bound: the measured presses until every bead was felt and found; what the
-measured footprint predicts for the same plates; and what it predicts for beads anywhere (the
-search order's worth, free of the draw). It also holds the footprint's prediction to what the
-presses felt, as a check of the simulated sensor on plates the footprint was not measured on.
+against the coverage bound: the measured presses until every bead was felt and found, and what
+the measured footprint (as `sim.params` keeps it now) predicts for as many beads anywhere (the
+search order's worth, free of the draw), beside a greedy design. It also holds the footprint's
+prediction to what the presses felt, as a check of the simulated sensor on plates the footprint
+was not measured on.
 
     python benchmarks/lone_coverage.py [--set fifth] [--foam paper] [--families single,sparse]
 
