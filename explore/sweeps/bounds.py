@@ -168,9 +168,7 @@ def presses_to(summary: EpisodeSummary, metric: str, level: float) -> int | None
     """
     if summary.groups == 0:
         return None
-    values = np.asarray(summary.series.get(metric, []), dtype=float)
-    hits = np.flatnonzero(values >= level - 1e-12)
-    return int(hits[0]) + 1 if hits.size else None
+    return first_reaching(np.asarray(summary.series.get(metric, []), dtype=float), level - 1e-12)
 
 
 def family_of(configuration: str) -> str:
