@@ -22,6 +22,7 @@ import math
 import sys
 import time
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import NamedTuple
@@ -91,11 +92,12 @@ def press_series(
     seeds: Sequence[int],
     params: PerceptionParams,
     sensor: SensorParams | None = None,
+    target: tuple[int, int] = TARGET,
 ) -> list[Press]:
-    """Every (direction, offset, seed) press around the target bead of ``configuration``."""
+    """Every (direction, offset, seed) press around the bead in hole ``target`` (row, col)."""
     sensor = sensor or SensorParams()
     device = DenseTact(configuration, plate, sensor, plate.workspace())
-    ((bx, by),) = plate.hole_centres_mm(np.array([TARGET[0]]), np.array([TARGET[1]]))
+    ((bx, by),) = plate.hole_centres_mm(np.array([target[0]]), np.array([target[1]]))
     bead = (float(bx), float(by))
     out = []
     try:
@@ -207,7 +209,17 @@ def main() -> None:
     parser.add_argument(
         "--replot", action="store_true", help="redraw the figure from --out, pressing nothing"
     )
+    parser.add_argument("--workers", type=int, default=2, help="processes for --holes")
+    parser.add_argument(
+        "--holes",
+        default="",
+        help="ROW,COL;ROW,COL...: a lone bead's footprint at each of these holes instead (at the "
+        "first of --depths), into footprint_holes[_FOAM].json",
+    )
     args = parser.parse_args()
+    if args.holes:
+        by_hole(args)
+        return
     sensor = SensorParams(calibration=args.foam)
     suffix = "" if args.foam == DEFAULT_CALIBRATION else f"_{args.foam}"
     args.out = args.out or DEFAULT_OUT.with_name(f"footprint{suffix}.json")
@@ -249,6 +261,70 @@ def main() -> None:
     print(f"wrote {args.out}")
     if figure(results, args.figure):
         print(f"wrote {args.figure}")
+
+
+# The offsets where the curve is steep at the 12 mm press, compared between holes.
+STEEP_MM = (5.5, 6.0, 6.5, 7.0)
+
+
+def _hole_footprint(job: tuple) -> dict:
+    """The lone-bead footprint (as JSON) of one hole: a worker's share of `by_hole`."""
+    hole, plate, seeds, params, sensor = job
+    print(f"hole {hole} ...", file=sys.stderr)
+    lone = BeadConfiguration.from_holes([hole])
+    return summarize(
+        press_series(lone, plate, seeds, params, sensor, target=hole), plate.press_depth_mm
+    )["footprint"]
+
+
+def by_hole(args: argparse.Namespace) -> None:
+    """A lone bead's footprint at several holes, and whether they differ beyond sampling.
+
+    At each of `STEEP_MM` the holes' counts felt are one contingency table; the chi-square test
+    of homogeneity (`scipy.stats.chi2_contingency`) says whether one curve fits every hole.
+    """
+    from scipy.stats import chi2_contingency
+
+    holes = [tuple(int(v) for v in h.split(",")) for h in args.holes.split(";")]
+    depth = float(args.depths.split(",")[0])
+    plate = replace(PlateGeometry(), press_depth_mm=depth)
+    sensor, params, seeds = (
+        SensorParams(calibration=args.foam),
+        PerceptionParams(),
+        range(args.seeds),
+    )
+    started = time.perf_counter()
+    jobs = [(hole, plate, seeds, params, sensor) for hole in holes]
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        found = list(pool.map(_hole_footprint, jobs))
+    curves = {f"{hole[0]},{hole[1]}": curve for hole, curve in zip(holes, found, strict=True)}
+    steep = {}
+    for offset in STEEP_MM:
+        k = offsets().tolist().index(offset)
+        felt = [c["felt"][k] for c in curves.values()]
+        pressed = [c["presses"][k] for c in curves.values()]
+        table = np.array([felt, [n - f for f, n in zip(felt, pressed, strict=True)]])
+        p = float(chi2_contingency(table)[1]) if table.min(axis=1).all() else math.nan
+        steep[f"{offset:g}"] = {"felt": felt, "presses": pressed, "homogeneity_p": p}
+    results = {
+        "foam": args.foam,
+        "depth_mm": depth,
+        "seeds": args.seeds,
+        "holes": curves,
+        "steep": steep,
+        "wall_s": time.perf_counter() - started,
+    }
+    suffix = "" if args.foam == DEFAULT_CALIBRATION else f"_{args.foam}"
+    out = args.out or DEFAULT_OUT.with_name(f"footprint_holes{suffix}.json")
+    out.write_text(json.dumps(results, indent=1) + "\n")
+    print(f"{'hole':>8} " + " ".join(f"{o:>6g}" for o in STEEP_MM))
+    for name, curve in curves.items():
+        cells = [curve["felt"][offsets().tolist().index(o)] / curve["presses"][0] for o in STEEP_MM]
+        print(f"{name:>8} " + " ".join(f"{c:6.3f}" for c in cells))
+    print(
+        "homogeneity p: " + ", ".join(f"{o} mm {v['homogeneity_p']:.3g}" for o, v in steep.items())
+    )
+    print(f"wrote {out}")
 
 
 def print_table(results: dict) -> None:

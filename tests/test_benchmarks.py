@@ -670,3 +670,23 @@ def test_lone_coverage_reads_each_lone_episodes_presses_and_beads(monkeypatch, t
     assert episode.anywhere == first_reaching(holes.mean(axis=1))  # one bead: the mean share
     assert episode.bound == pytest.approx(340 / 3.30 * 0.5, rel=0.01)
     assert (episode.felt is None) == (episode.first_felt[0] is None)
+
+
+@pytest.mark.slow
+def test_footprint_by_hole_measures_each_hole_and_tests_them_together(monkeypatch, tmp_path):
+    import argparse
+
+    footprint = _load("footprint", monkeypatch)
+    out = tmp_path / "holes.json"
+    args = argparse.Namespace(
+        holes="5,17;2,4", depths="12", seeds=1, foam="paper", out=out, workers=1
+    )
+    footprint.by_hole(args)
+    results = json.loads(out.read_text())
+    assert list(results["holes"]) == ["5,17", "2,4"]
+    for curve in results["holes"].values():
+        assert curve["presses"] == [3] * 21  # one seed, three directions
+        assert curve["felt"][0] == 3  # a press on the bead feels it
+    steep = results["steep"]["6"]
+    assert steep["presses"] == [3, 3]
+    assert steep["felt"] == [c["felt"][12] for c in results["holes"].values()]
