@@ -221,9 +221,8 @@ def main() -> None:
         by_hole(args)
         return
     sensor = SensorParams(calibration=args.foam)
-    suffix = "" if args.foam == DEFAULT_CALIBRATION else f"_{args.foam}"
-    args.out = args.out or DEFAULT_OUT.with_name(f"footprint{suffix}.json")
-    args.figure = args.figure or DEFAULT_FIGURE.with_name(f"footprint{suffix}.png")
+    args.out = args.out or DEFAULT_OUT.with_name(f"footprint{_suffix(args.foam)}.json")
+    args.figure = args.figure or DEFAULT_FIGURE.with_name(f"footprint{_suffix(args.foam)}.png")
     if args.replot:
         figure(json.loads(args.out.read_text()), args.figure)
         return
@@ -263,6 +262,11 @@ def main() -> None:
         print(f"wrote {args.figure}")
 
 
+def _suffix(foam: str) -> str:
+    """A results file's name suffix for a calibration ("" for the default)."""
+    return "" if foam == DEFAULT_CALIBRATION else f"_{foam}"
+
+
 # The offsets where the curve is steep at the 12 mm press, compared between holes.
 STEEP_MM = (5.5, 6.0, 6.5, 7.0)
 
@@ -298,9 +302,9 @@ def by_hole(args: argparse.Namespace) -> None:
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         found = list(pool.map(_hole_footprint, jobs))
     curves = {f"{hole[0]},{hole[1]}": curve for hole, curve in zip(holes, found, strict=True)}
+    at = {offset: offsets().tolist().index(offset) for offset in STEEP_MM}
     steep = {}
-    for offset in STEEP_MM:
-        k = offsets().tolist().index(offset)
+    for offset, k in at.items():
         felt = [c["felt"][k] for c in curves.values()]
         pressed = [c["presses"][k] for c in curves.values()]
         table = np.array([felt, [n - f for f, n in zip(felt, pressed, strict=True)]])
@@ -314,12 +318,11 @@ def by_hole(args: argparse.Namespace) -> None:
         "steep": steep,
         "wall_s": time.perf_counter() - started,
     }
-    suffix = "" if args.foam == DEFAULT_CALIBRATION else f"_{args.foam}"
-    out = args.out or DEFAULT_OUT.with_name(f"footprint_holes{suffix}.json")
+    out = args.out or DEFAULT_OUT.with_name(f"footprint_holes{_suffix(args.foam)}.json")
     out.write_text(json.dumps(results, indent=1) + "\n")
     print(f"{'hole':>8} " + " ".join(f"{o:>6g}" for o in STEEP_MM))
     for name, curve in curves.items():
-        cells = [curve["felt"][offsets().tolist().index(o)] / curve["presses"][0] for o in STEEP_MM]
+        cells = [curve["felt"][k] / curve["presses"][k] for k in at.values()]
         print(f"{name:>8} " + " ".join(f"{c:6.3f}" for c in cells))
     print(
         "homogeneity p: " + ", ".join(f"{o} mm {v['homogeneity_p']:.3g}" for o, v in steep.items())

@@ -175,9 +175,7 @@ def greedy_reach(foam: str, beads: Sequence[int], presses: int) -> dict[int, int
     plate = PlateGeometry()
     holes = _holes(plate)
     footprint = measured_footprint(plate.press_depth_mm, foam)
-    ticks = np.arange(0.0, plate.width_mm + 1e-9, GREEDY_STEP_MM)
-    rows = np.arange(0.0, plate.height_mm + 1e-9, GREEDY_STEP_MM)
-    candidates = np.stack(np.meshgrid(ticks, rows), axis=-1).reshape(-1, 2)
+    candidates = plate.workspace().grid(GREEDY_STEP_MM).points()
     shares = hole_shares(footprint, greedy_design(footprint, candidates, holes, presses), holes)
     return {b: first_reaching(all_felt_chance(shares, b)) for b in sorted(set(beads))}
 
