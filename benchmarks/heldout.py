@@ -32,6 +32,7 @@ far without running any.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -49,7 +50,7 @@ from palpate.explore.sweeps.bounds import (
     presses_to,
     reach,
 )
-from palpate.explore.sweeps.compare import at_mark, compare
+from palpate.explore.sweeps.compare import at_mark, compare, winnable
 from palpate.explore.sweeps.experiment import SweepPlan, run_sweep
 from palpate.explore.sweeps.reading import load_sweep
 from palpate.explore.sweeps.summaries import SweepResult
@@ -272,21 +273,37 @@ def checkpoint_rows(result: SweepResult) -> list[str]:
     return markdown_lines(text_table("checkpoints", head, lines))
 
 
-def paired(result: SweepResult, best: str) -> tuple[list[str], bool]:
-    """``best`` against each baseline on AP and groups found at every checkpoint; target met?"""
-    head = ["against", "metric"] + [f"+{k}: won, p" for k in MARKS]
-    lines = []
+def paired(result: SweepResult, best: str) -> tuple[list[str], bool, list[str]]:
+    """``best`` against each baseline on AP and groups found at every checkpoint.
+
+    Returns:
+        The table's lines; whether the target is met; and where it is out of any policy's
+        reach: the baseline and mark at which fewer than `WON_SHARE` of the pairs can be won
+        on groups found, because the baseline had found every group in the rest.
+    """
+    head = ["against", "metric"] + [f"+{k}: won/tied/lost (won; winnable), p" for k in MARKS]
+    lines, out_of_reach = [], []
     met = True
     for against in AGAINST:
+        if not compare(result, best, against, "ap_clusters", None).pairs:
+            met = False  # a baseline not run: the target is not measured
+            continue
         for metric, label in (("ap_clusters", "AP"), ("recall_groups", "groups found")):
             cells = [against, label]
             for k in MARKS:
                 c = compare(result, best, against, metric, k)
                 ok = c.share_won >= WON_SHARE and c.p_value < P_LEVEL and c.mean_difference > 0
                 met &= ok
-                cells.append(f"{c.won}/{c.pairs} ({c.share_won:.0%}), p={c.p_value:.2g}")
+                lost = c.pairs - c.won - c.tied
+                cell = f"{c.won}/{c.tied}/{lost} ({c.share_won:.0%}"
+                if metric == "recall_groups" and c.pairs:
+                    reachable = winnable(result, best, against, metric, k, 1.0) / c.pairs
+                    cell += f"; {reachable:.0%}"
+                    if reachable < WON_SHARE:
+                        out_of_reach.append(f"{against} +{k} ({reachable:.0%})")
+                cells.append(f"{cell}), p={c.p_value:.2g}")
             lines.append(cells)
-    return markdown_lines(text_table(f"paired/{best}", head, lines)), met
+    return markdown_lines(text_table(f"paired/{best}", head, lines)), met, out_of_reach
 
 
 def _median_until(rows: Sequence, until) -> tuple[float, int, int]:
@@ -410,11 +427,20 @@ def target_lines(
     lone_ratios: dict[str, float],
     false_groups: int,
     seeds: str,
+    out_of_reach: Sequence[str] = (),
 ) -> list[str]:
     """The issue's targets, one line each, with what was measured and whether each is met."""
+    reach_note = (
+        ""
+        if not out_of_reach
+        else "; on groups found no policy could win that share against "
+        + ", ".join(out_of_reach)
+        + " (the share of pairs in which the baseline had not found every group)"
+    )
     return [
         f"- `{best}` beats the raster and random on AP and groups found at every checkpoint "
-        f"(at least {WON_SHARE:.0%} of pairs won, Wilcoxon p < {P_LEVEL}): {_verdict(won)}.",
+        f"(at least {WON_SHARE:.0%} of pairs won, Wilcoxon p < {P_LEVEL}): {_verdict(won)}"
+        f"{reach_note}.",
         "- Objects larger than one hole, every group at IoU >= 0.5 in at most half the raster's "
         "presses (median ratio <= 0.5): "
         + ", ".join(f"{f} {r:.2f}" for f, r in large_ratios.items())
@@ -447,14 +473,16 @@ def set_tables(
         seeds: How the tables name the empty plate's rig seeds.
         on: The map the metrics are of, as the text names it ("": the classifier's).
     """
-    pair_lines, won = paired(held, best)
+    pair_lines, won, out_of_reach = paired(held, best)
     large, large_ratios = large_objects(held, best)
     lone, lone_ratios = lone_beads(held, best, foam)
     empty_lines, false = empty_plate(empty)
     lines = [
         *checkpoint_rows(held),
         "",
-        f"`{best}` paired against the baselines (pairs: plate x seed):",
+        f"`{best}` paired against the baselines (pairs: plate x seed; on groups found, "
+        "winnable is the share of pairs in which the baseline had not found every group, the "
+        "most any policy could win):",
         "",
         *pair_lines,
         "",
@@ -469,8 +497,11 @@ def set_tables(
         "",
         *empty_lines,
     ]
-    targets = target_lines(best, won, large_ratios, lone_ratios, false.get(best, 0), seeds)
+    targets = target_lines(
+        best, won, large_ratios, lone_ratios, false.get(best, 0), seeds, out_of_reach
+    )
     measured = {"large_ratios": large_ratios, "lone_ratios": lone_ratios, "false_groups": false}
+    measured["out_of_reach"] = out_of_reach
     return lines, targets, measured
 
 
@@ -498,6 +529,28 @@ def _seeds(args: argparse.Namespace) -> str:
         return f"{args.empty_seeds} seeds"
     last = args.empty_first + args.empty_seeds - 1
     return f"{args.empty_seeds} seeds ({args.empty_first}-{last})"
+
+
+def _planned(sweep: SweepPlan) -> int:
+    """Episodes a sweep plan runs."""
+    return len(sweep.configurations) * len(sweep.policies) * len(sweep.seeds)
+
+
+def _recorded_wall(results: Path, default: float) -> float:
+    """The wall clock the set's results file recorded for its run (``default`` if none)."""
+    try:
+        return float(json.loads(results.read_text())["wall_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return default
+
+
+def _report_only_note(report_only: bool, finished: int, planned: int) -> str:
+    """How a report of recorded episodes says what it read (the sentence's end)."""
+    if not report_only:
+        return "."
+    if finished < planned:
+        return f", tables of the {finished} of {planned} episodes finished so far."
+    return ", tables written again from the recorded episodes."
 
 
 def _merged(directory: Path, parts: Sequence[SweepResult | None]) -> SweepResult:
@@ -560,25 +613,28 @@ def main() -> None:
     budget = Budget(*(int(v) for v in args.budget.split(",")))
     started = time.perf_counter()
     stages = _stages(args, methods, on_empty)
-    held_parts, empty_parts = [], []
+    held_parts, empty_parts, planned = [], [], 0
     for suffix, stage_methods, stage_empty in stages:
         plates_dir, empty_dir = out / f"plates{suffix}", out / f"empty{suffix}"
-        if args.report_only:
-            held_parts.append(load_sweep(plates_dir) if plates_dir.is_dir() else None)
-            empty_parts.append(load_sweep(empty_dir) if empty_dir.is_dir() else None)
-            continue
         held_plan = plan(stage_methods, args.seeds, args.per_family, budget, held_set, args.lone)
-        held_parts.append(run_sweep(held_plan, plates_dir, rig, workers=args.workers))
-        if not stage_empty:  # --empty-methods named the best alone: it ran in the first stage
-            continue
-        if families and "empty" not in families:
-            continue
-        empty_sweep = empty_plan(
-            stage_empty, args.empty_seeds, budget, held_set.seed, args.empty_first
-        )
-        empty_parts.append(run_sweep(empty_sweep, empty_dir, rig, workers=args.workers))
+        sweeps = [(held_plan, plates_dir, held_parts)]
+        # No empty stage when --empty-methods named the best alone (it ran in the first stage)
+        # or the families asked for leave it out.
+        if stage_empty and (not families or "empty" in families):
+            empty_sweep = empty_plan(
+                stage_empty, args.empty_seeds, budget, held_set.seed, args.empty_first
+            )
+            sweeps.append((empty_sweep, empty_dir, empty_parts))
+        for sweep, directory, parts in sweeps:
+            planned += _planned(sweep)
+            if not args.report_only:
+                parts.append(run_sweep(sweep, directory, rig, workers=args.workers))
+            elif directory.is_dir():
+                parts.append(load_sweep(directory))
     held, empty = _merged(out / "plates", held_parts), _merged(out / "empty", empty_parts)
     wall = time.perf_counter() - started
+    if args.report_only:  # the run's own wall clock, not the report's
+        wall = _recorded_wall(held_set.results, wall)
     worker_min = sum(s.wall_s for s in held.summaries + empty.summaries) / 60
     if families:  # a part of the set: its lone beads, not the set's targets
         lone_lines, ratios = lone_beads(held, args.best, args.foam)
@@ -605,7 +661,7 @@ def main() -> None:
         )
         + f"; `{args.best}` was named the best policy before the run. "
         f"{worker_min:.0f} min of worker time ({args.workers} workers)"
-        + (", tables of the episodes finished so far." if args.report_only else "."),
+        + _report_only_note(args.report_only, len(held.summaries) + len(empty.summaries), planned),
         "",
         *body,
         "",

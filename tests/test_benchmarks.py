@@ -476,6 +476,40 @@ def test_heldout_stages_run_the_first_methods_and_the_best_alone_on_the_empty_pl
     assert heldout._seeds(heldout.argparse.Namespace(empty_first=0, empty_seeds=30)) == "30 seeds"
 
 
+def test_heldout_pairs_say_how_much_of_the_won_share_any_policy_could_reach(monkeypatch, tmp_path):
+    heldout = _load("heldout", monkeypatch)
+    from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
+
+    def episode(policy, plate, seed, recall, ap):
+        series = {"ap_clusters": [ap] * 72, "recall_groups": [recall] * 72}
+        phases = ["prior"] * 8 + ["exploration"] * 64
+        key = f"{plate}/{policy}/s{seed}"
+        return EpisodeSummary(key, plate, policy, seed, phases, series, None, {}, 1.0, 2, [0])
+
+    summaries = []
+    for i in range(10):  # the raster finds every group on 6 of 10 plates: 40 % winnable
+        raster = 1.0 if i < 6 else 0.5
+        summaries.append(episode("raster", f"p{i}", 0, raster, 0.2))
+        summaries.append(episode("best", f"p{i}", 0, 1.0, 0.3 + 0.01 * i))
+        summaries.append(episode("random", f"p{i}", 0, 0.0, 0.1))
+    lines, met, out_of_reach = heldout.paired(SweepResult(tmp_path, summaries), "best")
+    assert not met and out_of_reach == [f"raster +{k} (40%)" for k in heldout.MARKS]
+    raster_groups = next(line for line in lines if line.startswith("| raster | groups"))
+    assert "4/6/0 (40%; 40%)" in raster_groups
+    assert "| raster | AP | 10/0/0 (100%), p=" in "\n".join(lines)
+    targets = heldout.target_lines("best", met, {}, {}, 0, "30 seeds", out_of_reach)
+    assert "no policy could win that share against raster +8 (40%)" in targets[0]
+    assert heldout._report_only_note(True, 5, 9).startswith(", tables of the 5 of 9")
+    assert (
+        heldout._report_only_note(True, 9, 9)
+        == ", tables written again from the recorded episodes."
+    )
+    recorded = tmp_path / "results.json"
+    recorded.write_text(json.dumps({"wall_s": 875.0}))
+    assert heldout._recorded_wall(recorded, 1.0) == 875.0
+    assert heldout._recorded_wall(tmp_path / "none.json", 1.0) == 1.0
+
+
 def test_heldout_fourth_set_and_the_reference_calibration_have_their_own_runs_and_blocks(
     monkeypatch,
 ):
@@ -690,3 +724,27 @@ def test_footprint_by_hole_measures_each_hole_and_tests_them_together(monkeypatc
     steep = results["steep"]["6"]
     assert steep["presses"] == [3, 3]
     assert steep["felt"] == [c["felt"][12] for c in results["holes"].values()]
+
+
+def test_pooled_sets_are_named_as_heldout_ran_them_and_keep_their_plates_apart(
+    monkeypatch, tmp_path
+):
+    pooled = _load("pooled", monkeypatch)
+    from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
+
+    again = pooled.named_set("fifth:footprint96", "reference")
+    assert again.out.name == "heldout-fifth-reference-footprint96"
+    assert pooled.named_set("sixth", "paper") == pooled.SETS["sixth"]
+    for wrong in ("seventh", "fifth:nope"):
+        with pytest.raises(SystemExit, match="--sets: unknown"):
+            pooled.named_set(wrong, "paper")
+    held = pooled.SETS["sixth"]._replace(out=tmp_path / "run")
+    with pytest.raises(SystemExit, match="has no run"):
+        pooled.episodes(held, "sixth")
+    (tmp_path / "run" / "plates-1").mkdir(parents=True)
+    one = EpisodeSummary("single-0/raster/s0", "single-0", "raster", 0, [], {}, None, {}, 1.0)
+    monkeypatch.setattr(pooled, "load_sweep", lambda d: SweepResult(d, [one]))
+    renamed = pooled.episodes(held, "sixth")
+    assert [s.configuration for s in renamed] == ["sixth/single-0"] and one.configuration == (
+        "single-0"
+    )

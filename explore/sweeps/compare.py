@@ -21,6 +21,7 @@ __all__ = [
     "compare",
     "felt_within",
     "presses_to_recall",
+    "winnable",
 ]
 
 
@@ -77,6 +78,19 @@ class PairedComparison:
         return self.won / self.pairs if self.pairs else math.nan
 
 
+def _by_pair(
+    result: SweepResult, policy: str, metric: str, k: int | None, wanted: set[str] | None
+) -> dict[tuple[str, int], float]:
+    """``policy``'s ``metric`` at mark ``k`` by (configuration, seed), where it was measured."""
+    values = {}
+    for s in result.summaries:
+        if s.policy == policy and (wanted is None or s.configuration in wanted):
+            value = at_mark(s, metric, k)
+            if not math.isnan(value):
+                values[(s.configuration, s.seed)] = value
+    return values
+
+
 def compare(
     result: SweepResult,
     first: str,
@@ -88,12 +102,7 @@ def compare(
 ) -> PairedComparison:
     """Compare ``first`` with ``second`` on ``metric`` at mark ``k`` over their common pairs."""
     wanted = None if configurations is None else set(configurations)
-    values: dict[str, dict[tuple[str, int], float]] = {first: {}, second: {}}
-    for s in result.summaries:
-        if s.policy in values and (wanted is None or s.configuration in wanted):
-            value = at_mark(s, metric, k)
-            if not math.isnan(value):
-                values[s.policy][(s.configuration, s.seed)] = value
+    values = {name: _by_pair(result, name, metric, k, wanted) for name in (first, second)}
     common = sorted(set(values[first]) & set(values[second]))
     a = np.array([values[first][key] for key in common])
     b = np.array([values[second][key] for key in common])
@@ -113,3 +122,25 @@ def compare(
         float(np.mean(difference)),
         p_value,
     )
+
+
+def winnable(
+    result: SweepResult, first: str, second: str, metric: str, k: int | None, top: float
+) -> int:
+    """Common pairs in which ``second`` is short of ``top``: the most any ``first`` could win.
+
+    For a metric that tops out (groups found: 1.0, every group), a pair in which ``second``
+    is already at the top can only be tied; the count says how much of a share-won target any
+    policy could meet at all.
+
+    Args:
+        result: The episodes.
+        first: The policy that would win; only its pairs count.
+        second: The baseline.
+        metric: A larger-is-better metric with a largest value.
+        k: The mark (samples past the prior; None: the last press).
+        top: The metric's largest value.
+    """
+    ours = _by_pair(result, first, metric, k, None)
+    theirs = _by_pair(result, second, metric, k, None)
+    return sum(1 for key in set(ours) & set(theirs) if theirs[key] < top - 1e-12)

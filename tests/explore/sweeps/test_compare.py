@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from palpate.explore.sweeps.compare import at_mark, compare, felt_within, presses_to_recall
+from palpate.explore.sweeps.compare import (
+    at_mark,
+    compare,
+    felt_within,
+    presses_to_recall,
+    winnable,
+)
 from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 
 
@@ -61,3 +67,19 @@ def test_paired_comparison_matches_scipy_over_common_pairs():
     assert lower.won == 12 - c.won
     only = compare(result, "a", "b", "ap_clusters", 1, configurations=["c0"])
     assert only.pairs == 3
+
+
+def test_winnable_counts_the_pairs_the_baseline_left_short_of_the_top():
+    recalls = {("c0", 0): (1.0, 1.0), ("c1", 0): (0.5, 1.0), ("c2", 0): (1.0, 0.5)}
+    summaries = [
+        _summary(policy, config, seed, [0.0, 0.0, 0.0], recall=[0.0, 0.0, value])
+        for (config, seed), values in recalls.items()
+        for policy, value in zip("ab", values, strict=True)
+    ]
+    summaries.append(_summary("b", "lonely", 0, [0.0] * 3, recall=[0.0] * 3))  # no partner
+    result = SweepResult(None, summaries)
+    assert winnable(result, "a", "b", "recall_groups", 1, 1.0) == 1  # c2: b found half
+    assert winnable(result, "b", "a", "recall_groups", 1, 1.0) == 1  # c1
+    c = compare(result, "a", "b", "recall_groups", 1)
+    assert c.won <= winnable(result, "a", "b", "recall_groups", 1, 1.0)
+    assert winnable(result, "a", "b", "recall_groups", 0, 1.0) == 3  # +0: nothing found yet
