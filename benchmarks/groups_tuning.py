@@ -40,6 +40,7 @@ from palpate.sim.families import (
     FIFTH_HELDOUT_SEED,
     FOURTH_HELDOUT_SEED,
     NEW_HELDOUT_SEED,
+    SIXTH_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
     family_set,
     lone_heavy_set,
@@ -49,7 +50,13 @@ from palpate.sim.rig import calibrated_rig
 
 # Plate seeds of this tuning: 7 (a tuning seed since round 3) and 1729 (drawn for it).
 TUNING_SEEDS = (7, 1729)
-HELD_OUT = (NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, FOURTH_HELDOUT_SEED, FIFTH_HELDOUT_SEED)
+HELD_OUT = (
+    NEW_HELDOUT_SEED,
+    THIRD_HELDOUT_SEED,
+    FOURTH_HELDOUT_SEED,
+    FIFTH_HELDOUT_SEED,
+    SIXTH_HELDOUT_SEED,
+)
 MARKS = (8, 16, 32, 64)
 BUDGET = Budget(8, 16, 80)  # the third held-out set's
 OUT = ROOT / "runs" / "groups-tuning"

@@ -14,11 +14,13 @@ default ``--set new`` is the fresh set's run as it was. ``--set fourth`` runs th
 (`fourth_heldout_set()`, `FOURTH_HELDOUT_SEED`, the third's make-up) likewise, ``--set fifth``
 the fifth (`fifth_heldout_set()`: run it with ``--per-family 3 --lone 12``, three times the
 fourth's plates), ``--set sixth`` the sixth (`sixth_heldout_set()`, the fifth's make-up on a new
-seed, after the footprint was measured again). ``--empty-first N`` starts the empty plate's rig
-seeds at N: seeds 0-29 replay the same episodes in every set. ``--foam reference`` runs a set
-under the `reference` foam calibration (`palpate.sim.calibration`; the rig reports that
-calibration's footprint, which the policies read, and the coverage bound uses it) into its own
-directory, results file and block; the default `paper` calibration's stay as they were.
+seed, after the footprint was measured again), ``--set seventh`` the seventh (the same make-up on
+another seed, after `search-footprint-mapped` was added). ``--empty-first N`` starts the
+empty plate's rig seeds at N: seeds 0-29 replay the same episodes in every set. ``--foam
+reference`` runs a set under the `reference` foam calibration (`palpate.sim.calibration`; the
+rig reports that calibration's footprint, which the policies read, and the coverage bound uses
+it) into its own directory, results file and block; the default `paper` calibration's stay as
+they were.
 ``--families single,sparse`` runs only those families' plates (and the empty plate only if it is
 named), into their own directory, results file and block, with the tables of lone beads only:
 what a budget longer than the set's says of the coverage bound (the first presses are the set's
@@ -61,6 +63,7 @@ from palpate.sim.families import (
     FIFTH_HELDOUT_SEED,
     FOURTH_HELDOUT_SEED,
     NEW_HELDOUT_SEED,
+    SEVENTH_HELDOUT_SEED,
     SIXTH_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
     fifth_heldout_set,
@@ -68,6 +71,7 @@ from palpate.sim.families import (
     generate_family,
     lone_heavy_set,
     new_heldout_set,
+    seventh_heldout_set,
     sixth_heldout_set,
     third_heldout_set,
 )
@@ -160,6 +164,17 @@ SETS = {
         ROOT / "benchmarks" / "results" / "heldout-sixth.json",
         ROOT / "runs" / "heldout-sixth",
         "benchmarks/heldout.py --set sixth",
+    ),
+    "seventh": HeldoutSet(
+        "seventh",
+        SEVENTH_HELDOUT_SEED,
+        seventh_heldout_set,
+        "The seventh held-out set (`seventh_heldout_set()`, the fifth set's make-up, after "
+        "`search-footprint-mapped` was added",
+        ("proposed", "random", "raster", "search-footprint-paced"),
+        ROOT / "benchmarks" / "results" / "heldout-seventh.json",
+        ROOT / "runs" / "heldout-seventh",
+        "benchmarks/heldout.py --set seventh",
     ),
     # The third set's make-up drawn from the development seed: a tuning plate set that runs
     # this script end to end (the held-out seeds' plates stay unseen).

@@ -21,6 +21,7 @@ __all__ = [
     "FOURTH_HELDOUT_SEED",
     "HELDOUT_SEED",
     "NEW_HELDOUT_SEED",
+    "SEVENTH_HELDOUT_SEED",
     "SIXTH_HELDOUT_SEED",
     "THIRD_HELDOUT_SEED",
     "family_set",
@@ -29,6 +30,7 @@ __all__ = [
     "generate_family",
     "lone_heavy_set",
     "new_heldout_set",
+    "seventh_heldout_set",
     "sixth_heldout_set",
     "third_heldout_set",
 ]
@@ -57,6 +59,10 @@ FIFTH_HELDOUT_SEED = 27_182
 # was drawn, after the sensor's footprint was measured again with three times the presses and no
 # method changed: the fifth set's make-up (`sixth_heldout_set`), so the two read side by side.
 SIXTH_HELDOUT_SEED = 31_415
+# The seed of the seventh held-out set (issue 19's sixth fresh round), chosen before any plate of
+# it was drawn, after `search-footprint-mapped` was added and measured on tuning plates only: the
+# fifth set's make-up (`seventh_heldout_set`), so the three read side by side.
+SEVENTH_HELDOUT_SEED = 17_320
 
 # 5 x 5 capitals, drawn top row first; "#" is a bead.
 _FONT = {
@@ -332,6 +338,13 @@ def sixth_heldout_set(
 ) -> dict[str, BeadConfiguration]:
     """The sixth held-out set: `lone_heavy_set` under `SIXTH_HELDOUT_SEED`, the fifth's make-up."""
     return lone_heavy_set(SIXTH_HELDOUT_SEED, per_family, lone_per_family)
+
+
+def seventh_heldout_set(
+    per_family: int = 3, lone_per_family: int = 12
+) -> dict[str, BeadConfiguration]:
+    """The seventh held-out set: `lone_heavy_set` under `SEVENTH_HELDOUT_SEED` (fifth's make-up)."""
+    return lone_heavy_set(SEVENTH_HELDOUT_SEED, per_family, lone_per_family)
 
 
 def lone_heavy_set(

@@ -246,6 +246,16 @@ METHODS: dict[str, Method] = {
         ),
         fixed=True,
     ),
+    "search-footprint-mapped": Method(
+        "search-footprint-paced whose mapping takes the pace's slack: while a found group's "
+        "boundary is open and the search is not behind the pace, the press maps it (measured "
+        "on tuning plates, after the sixth set: in -paced a fresh tile outbids the mapping "
+        "during most of the cover)",
+        lambda spec: FootprintSearchPolicy(
+            cover_first=True, cover_pace=0.875, cover_slack=6.0, map_in_slack=True, name=spec.key
+        ),
+        fixed=True,
+    ),
     "search-footprint-sites": Method(
         "search-footprint-paced whose mapping also presses beside a found group until the "
         "classifier's p is below 0.5 at each neighbouring hole no press felt (the map drawn on "

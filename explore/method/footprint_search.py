@@ -123,6 +123,11 @@ class FootprintSearchPolicy(SearchMapPolicy):
             before any mapping or second look (confirmations still come first). At 0.875 and
             6 the 85 tiles of the paper's plate are all pressed by press 104 at the latest.
         cover_slack: Presses the search may fall behind that pace (mapping a group found early).
+        map_in_slack: Map in the pace's slack: while a found group's boundary is open and
+            the search is not behind the pace, the press goes to the best mapping option,
+            whatever a fresh tile would gain (False: the two gains compete, and a fresh
+            tile's, about the footprint's holes a press times the far-field chance, mostly
+            outbids the mapping during the cover).
         site_stop: Also keep a hole next to a found group open while the classifier's p there
             is at least 0.5 and its miss chance above ``residual``: what the map drawn on the
             holes (`SiteMap`) calls present though no press felt it. Mapping then goes on until
@@ -137,6 +142,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
     cover_first: bool = False
     cover_pace: float = 0.0
     cover_slack: float = 0.0
+    map_in_slack: bool = False
     site_stop: bool = False
     name: str = "search-footprint"
     _episode_footprint: Footprint | None = field(default=None, init=False, repr=False)
@@ -232,18 +238,33 @@ class FootprintSearchPolicy(SearchMapPolicy):
             paced = np.where(plan.tiles & fresh, score, 0.0)
             if np.any(paced > 0):  # the raster's guarantee: a tile now, the best one
                 return self._per_second(state, plan, paced)
+        terms = self._mapping(coverage, felt, p, joined)
+        if self.map_in_slack and terms:
+            mapping = sum(terms[1:], terms[0]) * fresh
+            if np.any(mapping > 0):  # the pace's slack goes to the mapping
+                return self._per_second(state, plan, mapping)
+        for term in terms:  # added one by one: the same floats as before the slack's option
+            score = score + term
+        return self._per_second(state, plan, score * fresh)
+
+    def _mapping(
+        self, coverage: SoftCoverage, felt: np.ndarray, p: np.ndarray, joined: np.ndarray
+    ) -> list[np.ndarray]:
+        """Every option's mapping gains, ``(m,)`` each: the found groups' boundary, inside."""
+        terms = []
         if self.map_weight > 0:
             frontier = self._boundary(coverage)
             if self.site_stop:
                 drawn = coverage.near_found() & ~coverage.found & (p >= 0.5)
                 frontier |= drawn & (coverage.miss > self.residual)
-            score += self.map_weight * boundary_gain(
-                felt, frontier, p, coverage.miss, self.boundary_residual
+            terms.append(
+                self.map_weight
+                * boundary_gain(felt, frontier, p, coverage.miss, self.boundary_residual)
             )
         if self.inside_weight > 0 and coverage.found.any():
             unfelt = ~coverage.found & ~coverage.cleared
-            score += self.inside_weight * (felt @ np.where(unfelt, joined, 0.0))
-        return self._per_second(state, plan, score * fresh)
+            terms.append(self.inside_weight * (felt @ np.where(unfelt, joined, 0.0)))
+        return terms
 
     def _behind_the_pace(self, state: PlanningState, plan: _Plan, fresh: np.ndarray) -> bool:
         """Whether fewer tiles are pressed than the pace asks of the next press (`cover_pace`)."""
@@ -273,6 +294,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
                 else {}  # a run recorded before the pace existed still resumes
             ),
             **({"site_stop": True} if self.site_stop else {}),
+            **({"map_in_slack": True} if self.map_in_slack else {}),
             **self._footprint_description(),
         }
 

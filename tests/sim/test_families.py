@@ -10,6 +10,7 @@ from palpate.sim.families import (
     FOURTH_HELDOUT_SEED,
     HELDOUT_SEED,
     NEW_HELDOUT_SEED,
+    SEVENTH_HELDOUT_SEED,
     SIXTH_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
     family_set,
@@ -18,6 +19,7 @@ from palpate.sim.families import (
     generate_family,
     lone_heavy_set,
     new_heldout_set,
+    seventh_heldout_set,
     sixth_heldout_set,
     third_heldout_set,
 )
@@ -157,3 +159,12 @@ def test_the_sixth_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
     assert list(sixth) == list(fifth)  # the same families and counts, in the same order
     assert all(sixth[name] == c for name, c in lone_heavy_set(SIXTH_HELDOUT_SEED, 3, 12).items())
     assert all(sixth[name] != fifth[name] for name in fifth if not name.startswith("empty"))
+
+
+def test_the_seventh_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
+    seen = (HELDOUT_SEED, NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, FOURTH_HELDOUT_SEED)
+    seen += (FIFTH_HELDOUT_SEED, SIXTH_HELDOUT_SEED, 1, 2, 7, 1729)
+    assert SEVENTH_HELDOUT_SEED not in seen
+    seventh, sixth = seventh_heldout_set(), sixth_heldout_set()
+    assert list(seventh) == list(sixth)  # the same families and counts, in the same order
+    assert all(seventh[name] != sixth[name] for name in sixth if not name.startswith("empty"))

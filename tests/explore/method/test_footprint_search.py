@@ -248,6 +248,35 @@ def test_the_pace_presses_a_tile_whenever_the_search_falls_behind():
     )
 
 
+def test_mapping_in_the_slack_maps_a_found_group_at_once_and_keeps_the_pace():
+    beads = [hole(1, 2), hole(1, 3)]
+    paced = dict(cover_first=True, cover_pace=0.875, cover_slack=2.0, confirm=False)
+    runs = {}
+    for in_slack in (False, True):
+        policy = FootprintSearchPolicy(map_in_slack=in_slack, **paced)
+        result = _run(PlateRig(beads), policy, Budget(4, 8, 0))
+        tiles = policy._plan.options[policy._plan.tiles]
+        at_tile = np.array([np.min(np.hypot(*(tiles - p).T)) < 0.5 for p in _presses(result)])
+        felt = [i for i, s in enumerate(result.steps) if s.observations.felt]
+        runs[in_slack] = at_tile, felt[0]
+    competing, first = runs[False]
+    assert competing[:8].all()  # a fresh tile outbids the mapping until the cover is done
+    in_slack, first = runs[True]
+    assert not in_slack[first + 1]  # the press after the first detection maps
+    pressed = np.cumsum(in_slack)
+    for n in range(1, in_slack.size + 1):  # the pace: each press leaves at most one tile owed
+        assert pressed[n - 1] >= min(8, 0.875 * n - 2.0 - 1.0)
+    bare = [
+        _presses(
+            _run(PlateRig([]), FootprintSearchPolicy(map_in_slack=m, **paced), Budget(4, 8, 0))
+        )
+        for m in (False, True)
+    ]
+    np.testing.assert_array_equal(*bare)  # nothing found, nothing to map: the same presses
+    assert FootprintSearchPolicy(map_in_slack=True).describe()["map_in_slack"] is True
+    assert "map_in_slack" not in FootprintSearchPolicy().describe()  # old runs still resume
+
+
 def _classifier_after(result, settings):
     """The episode's last classifier, rebuilt at its recorded theta from its observations."""
     import dataclasses
