@@ -13,7 +13,10 @@ and ``empty-reference``, with its own results file and section of BENCHMARKS.md;
 calibration's (the default) stay as they are. Held-out seeds are refused. `TUNING_SEEDS` lists
 the plate seeds drawn for this (1729 was new: no plate of it had been drawn before).
 ``--report --site-map`` gives the tables under the map drawn on the holes (`site_maps.py`), with
-presses until every group is found at IoU >= 0.5 per family, in a section of its own.
+presses until every group is found at IoU >= 0.5 per family, in a section of its own. A run
+(without ``--report``) prints its tables and writes nothing, so that one process per policy
+leaves the written sections alone; ``--report --tag NAME`` writes into a section and results file
+of that name, beside the earlier rounds'.
 """
 
 from __future__ import annotations
@@ -326,6 +329,11 @@ def main() -> None:
     )
     parser.add_argument("--report", action="store_true", help="tables of finished episodes only")
     parser.add_argument("--site-map", action="store_true", help="the tables under the site map")
+    parser.add_argument(
+        "--tag",
+        default="",
+        help="--report: write into a block and results file of this name (default: the first)",
+    )
     parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
     args = parser.parse_args()
     policies = args.policies.split(",")
@@ -338,11 +346,15 @@ def main() -> None:
     if not args.report:
         run(policies, seeds, args.seeds, args.empty_seeds, args.deep, args.foam)
     lines = report(policies, seeds, args.foam, args.site_map)
+    if not args.report:  # one process per policy: a run prints, `--report` writes the tables
+        print("\n".join(lines))
+        return
     report_ = {"commit": commit(), "plate_seeds": seeds, "policies": policies, "markdown": lines}
     results, block = results_path(args.foam), section(args.foam)
-    if args.site_map:
-        results = results.with_name(f"{results.stem}-site-map{results.suffix}")
-        block = f"{block} --site-map"
+    for option, name in (("--site-map", "site-map" if args.site_map else ""), ("--tag", args.tag)):
+        if name:
+            results = results.with_name(f"{results.stem}-{name}{results.suffix}")
+            block = f"{block} {option}" + (f" {name}" if option == "--tag" else "")
     publish(results, {**report_, "foam": args.foam}, args.markdown, lines, block)
 
 

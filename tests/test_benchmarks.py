@@ -604,6 +604,26 @@ def test_groups_tuning_keeps_each_calibrations_runs_results_and_section_apart(mo
     assert rig.keywords == {"calibration": "reference"}
 
 
+def test_groups_tuning_runs_print_and_only_a_report_writes_into_its_tagged_section(
+    monkeypatch, capsys
+):
+    tuning = _load("groups_tuning", monkeypatch)
+    written, ran = [], []
+    monkeypatch.setattr(tuning, "run", lambda *args: ran.append(args))
+    monkeypatch.setattr(tuning, "report", lambda *args: ["| the tables |"])
+    monkeypatch.setattr(tuning, "publish", lambda *args: written.append(args))
+    monkeypatch.setattr(sys, "argv", ["groups_tuning.py", "--policies", "raster"])
+    tuning.main()
+    assert ran and not written and "| the tables |" in capsys.readouterr().out
+    monkeypatch.setattr(
+        sys, "argv", ["groups_tuning.py", "--report", "--tag", "mapped", "--policies", "raster"]
+    )
+    tuning.main()
+    results, _, _, lines, block = written[0]
+    assert block == "benchmarks/groups_tuning.py --tag mapped" and lines == ["| the tables |"]
+    assert results.name == "groups-tuning-mapped.json" and len(ran) == 1
+
+
 def test_empty_plate_counts_false_groups_and_bounds_their_rate(monkeypatch, tmp_path):
     from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 
