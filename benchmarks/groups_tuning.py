@@ -152,10 +152,16 @@ def gathered(
     return SweepResult(OUT, summaries)
 
 
-def paired_lines(result: SweepResult, policy: str, against: str) -> list[str]:
-    """Won / tied / lost, mean difference and Wilcoxon p of AP and groups found at the marks."""
+PAIRED = (("ap_clusters", "AP"), ("recall_groups", "groups found"))
+WITH_IOU = (*PAIRED, ("iou_clusters", "IoU"))
+
+
+def paired_lines(
+    result: SweepResult, policy: str, against: str, metrics: Sequence[tuple[str, str]] = PAIRED
+) -> list[str]:
+    """Won / tied / lost, mean difference and Wilcoxon p of each metric at the marks."""
     lines = []
-    for metric, label in (("ap_clusters", "AP"), ("recall_groups", "groups found")):
+    for metric, label in metrics:
         cells = []
         for k in MARKS:
             c = compare(result, policy, against, metric, k)
@@ -241,8 +247,19 @@ def report(
     seeds: Sequence[int],
     foam: str = DEFAULT_CALIBRATION,
     site_map: bool = False,
+    against: Sequence[str] = ("raster", "search-footprint"),
+    iou: bool = False,
 ) -> list[str]:
-    """The tables, as Markdown lines (``foam``: of that calibration's episodes)."""
+    """The tables, as Markdown lines (``foam``: of that calibration's episodes).
+
+    Args:
+        policies: The policies, in the tables' order.
+        seeds: The plate seeds.
+        foam: The calibration.
+        site_map: Score with the map drawn on the holes.
+        against: The policies each other one is paired against (those among ``policies``).
+        iou: Pair IoU too, and give the presses until every group is found at IoU >= 0.5.
+    """
     suffix = foam_suffix(foam)
     if site_map:
         result = site_mapped(policies, seeds, suffix)
@@ -266,10 +283,18 @@ def report(
         f"| pair | metric | {marks} (won/tied/lost, mean difference, Wilcoxon p) |",
         "|---|---|" + "---|" * len(MARKS),
     ]
-    for against in [a for a in ("raster", "search-footprint") if a in policies]:
+    metrics = WITH_IOU if iou else PAIRED
+    for other in [a for a in against if a in policies]:
         for policy in policies:
-            if policy not in (against, "raster"):
-                lines += paired_lines(result, policy, against)
+            if policy not in (other, "raster"):
+                lines += paired_lines(result, policy, other, metrics)
+    if iou and not site_map:
+        lines += [
+            "",
+            "Presses until every group is found with IoU >= 0.5, median (got there / episodes):",
+            "",
+            *iou_lines(result, policies),
+        ]
     if site_map:
         lines[0] += " Scored with the map drawn on the holes (`benchmarks/site_maps.py`)."
         return [
@@ -330,6 +355,12 @@ def main() -> None:
     parser.add_argument("--report", action="store_true", help="tables of finished episodes only")
     parser.add_argument("--site-map", action="store_true", help="the tables under the site map")
     parser.add_argument(
+        "--against",
+        default="raster,search-footprint",
+        help="--report: pair every other policy against these",
+    )
+    parser.add_argument("--iou", action="store_true", help="--report: pair IoU too")
+    parser.add_argument(
         "--tag",
         default="",
         help="--report: write into a block and results file of this name (default: the first)",
@@ -345,7 +376,7 @@ def main() -> None:
         plates(seed)  # refuses a held-out seed before anything runs
     if not args.report:
         run(policies, seeds, args.seeds, args.empty_seeds, args.deep, args.foam)
-    lines = report(policies, seeds, args.foam, args.site_map)
+    lines = report(policies, seeds, args.foam, args.site_map, args.against.split(","), args.iou)
     if not args.report:  # one process per policy: a run prints, `--report` writes the tables
         print("\n".join(lines))
         return

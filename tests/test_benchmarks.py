@@ -624,6 +624,34 @@ def test_groups_tuning_runs_print_and_only_a_report_writes_into_its_tagged_secti
     assert results.name == "groups-tuning-mapped.json" and len(ran) == 1
 
 
+def test_groups_tuning_pairs_against_the_named_policies_and_pairs_iou_when_asked(monkeypatch):
+    tuning = _load("groups_tuning", monkeypatch)
+    from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
+
+    def episode(policy, seed, value):
+        series = {m: [value] * 104 for m in ("ap_clusters", "recall_groups", "iou_clusters")}
+        phases = ["prior"] * 8 + ["exploration"] * 96
+        key = f"dense-0.t7/{policy}/s{seed}"
+        return EpisodeSummary(key, "dense-0.t7", policy, seed, phases, series, None, {}, 1.0, 1)
+
+    policies = ["raster", "a", "b"]
+    summaries = [
+        episode(p, i, 0.1 * (k + 1) + 0.01 * i) for k, p in enumerate(policies) for i in range(3)
+    ]
+    monkeypatch.setattr(tuning, "gathered", lambda *a, **k: SweepResult(tuning.OUT, summaries))
+    monkeypatch.setattr(tuning, "lone_lines", lambda *a: [])
+    lines = tuning.report(policies, [7], against=["raster", "a"], iou=True)
+    pairs = [line.split(" | ")[0:2] for line in lines if " vs " in line]
+    assert pairs == [
+        ["| a vs raster", "AP"], ["| a vs raster", "groups found"], ["| a vs raster", "IoU"],
+        ["| b vs raster", "AP"], ["| b vs raster", "groups found"], ["| b vs raster", "IoU"],
+        ["| b vs a", "AP"], ["| b vs a", "groups found"], ["| b vs a", "IoU"],
+    ]  # fmt: skip
+    assert any(line.startswith("| dense | ") for line in lines)  # presses until IoU >= 0.5
+    plain = tuning.report(policies, [7])
+    assert not any("IoU" in line.split(" | ")[1] for line in plain if " vs " in line)
+
+
 def test_empty_plate_counts_false_groups_and_bounds_their_rate(monkeypatch, tmp_path):
     from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 
