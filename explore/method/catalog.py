@@ -30,6 +30,20 @@ from palpate.explore.method.settings import EpisodeSettings
 __all__ = ["FIXES", "METHODS", "Fixes", "Method", "PolicySpec", "with_fixes"]
 
 
+def _paced(**extra: Any) -> Callable[[PolicySpec], Policy]:
+    """`search-footprint-paced`'s policy, with ``extra`` set besides.
+
+    The cover's tiles first, and a tile whenever fewer than 0.875 x presses - 6 are pressed.
+    """
+
+    def make(spec: PolicySpec) -> Policy:
+        return FootprintSearchPolicy(
+            cover_first=True, cover_pace=0.875, cover_slack=6.0, name=spec.key, **extra
+        )
+
+    return make
+
+
 @dataclass(frozen=True)
 class Fixes:
     """What the fixed methods change in the paper's classifier and candidates.
@@ -241,9 +255,7 @@ METHODS: dict[str, Method] = {
         "search-footprint that searches on the cover's tiles first and keeps the raster's "
         "guarantee at a pace (a tile whenever fewer than 0.875 x presses - 6 are pressed), "
         "ordered by the search gain (tuned on tuning plates only, after the third set)",
-        lambda spec: FootprintSearchPolicy(
-            cover_first=True, cover_pace=0.875, cover_slack=6.0, name=spec.key
-        ),
+        _paced(),
         fixed=True,
     ),
     "search-footprint-mapped": Method(
@@ -251,9 +263,7 @@ METHODS: dict[str, Method] = {
         "boundary is open and the search is not behind the pace, the press maps it (measured "
         "on tuning plates, after the sixth set: in -paced a fresh tile outbids the mapping "
         "during most of the cover)",
-        lambda spec: FootprintSearchPolicy(
-            cover_first=True, cover_pace=0.875, cover_slack=6.0, map_in_slack=True, name=spec.key
-        ),
+        _paced(map_in_slack=True),
         fixed=True,
     ),
     "search-footprint-sites": Method(
@@ -261,9 +271,7 @@ METHODS: dict[str, Method] = {
         "classifier's p is below 0.5 at each neighbouring hole no press felt (the map drawn on "
         "the holes agrees with the presses; measured on tuning plates only, after the fifth set: "
         "it presses as -paced does in most pairs)",
-        lambda spec: FootprintSearchPolicy(
-            cover_first=True, cover_pace=0.875, cover_slack=6.0, site_stop=True, name=spec.key
-        ),
+        _paced(site_stop=True),
         fixed=True,
     ),
     "search-footprint-release": Method(
