@@ -2,7 +2,7 @@
 
 Reads the finished episodes of `heldout.py` runs (nothing is pressed), keeps each set's plates
 apart (a plate is named by its set), and writes the checkpoint means and the paired tests over
-every pair of the sets into BENCHMARKS.md and benchmarks/results/pooled*.json:
+every pair of the sets into BENCHMARKS.md and benchmarks/results/pooled-SETS[-FOAM].json:
 
     python benchmarks/pooled.py --sets fifth:footprint96,sixth [--foam reference]
 
@@ -105,7 +105,8 @@ def main() -> None:
         "",
         target_lines(args.best, met, {}, {}, 0, "", out_of_reach)[0],
     ]
-    stem = "pooled" + foam.replace(" --foam ", "-")
+    stem = "-".join(["pooled", *(spec.replace(":", "-") for spec in specs)])
+    stem += foam.replace(" --foam ", "-")
     report = {"commit": commit(), "sets": specs, "foam": args.foam, "best": args.best}
     report |= {"episodes": len(result.summaries), "met": met, "out_of_reach": out_of_reach}
     results = ROOT / "benchmarks" / "results" / f"{stem}.json"
