@@ -35,6 +35,8 @@ from palpate.explore.sweeps.reading import load_sweep
 from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 from palpate.sim.calibration import CALIBRATIONS, DEFAULT_CALIBRATION
 
+BEST = "search-footprint-paced"  # the policy named best since the fourth set
+
 
 def named_set(spec: str, foam: str) -> HeldoutSet:
     """The held-out set ``name`` or ``name:rerun`` under ``foam``, as `heldout.py` ran it.
@@ -78,7 +80,7 @@ def pooled(specs: Sequence[str], foam: str) -> SweepResult:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sets", required=True, help="sets to pool: name or name:rerun, ...")
-    parser.add_argument("--best", default="search-footprint-paced", help="the policy tested")
+    parser.add_argument("--best", default=BEST, help="the policy tested")
     parser.add_argument("--markdown", type=Path, default=ROOT / "BENCHMARKS.md")
     parser.add_argument("--foam", choices=sorted(CALIBRATIONS), default=DEFAULT_CALIBRATION)
     args = parser.parse_args()
@@ -107,10 +109,13 @@ def main() -> None:
     ]
     stem = "-".join(["pooled", *(spec.replace(":", "-") for spec in specs)])
     stem += foam.replace(" --foam ", "-")
+    best = "" if args.best == BEST else f" --best {args.best}"
+    stem += best.replace(" --best ", "-")
     report = {"commit": commit(), "sets": specs, "foam": args.foam, "best": args.best}
     report |= {"episodes": len(result.summaries), "met": met, "out_of_reach": out_of_reach}
     results = ROOT / "benchmarks" / "results" / f"{stem}.json"
-    publish(results, report, args.markdown, lines, f"benchmarks/pooled.py --sets {args.sets}{foam}")
+    block = f"benchmarks/pooled.py --sets {args.sets}{foam}{best}"
+    publish(results, report, args.markdown, lines, block)
 
 
 if __name__ == "__main__":
