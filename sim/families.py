@@ -60,7 +60,7 @@ FIFTH_HELDOUT_SEED = 27_182
 # method changed: the fifth set's make-up (`sixth_heldout_set`), so the two read side by side.
 SIXTH_HELDOUT_SEED = 31_415
 # The seed of the seventh held-out set (issue 19's sixth fresh round), chosen before any plate of
-# it was drawn, after `search-footprint-mapped` was added and measured on tuning plates only: the
+# it was drawn, once `search-footprint-mapped` was added and while its tuning runs went on: the
 # fifth set's make-up (`seventh_heldout_set`), so the three read side by side.
 SEVENTH_HELDOUT_SEED = 17_320
 
