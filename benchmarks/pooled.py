@@ -87,7 +87,14 @@ def main() -> None:
     specs = args.sets.split(",")
     result = pooled(specs, args.foam)
     plates = {s.configuration for s in result.summaries}
-    missing = [a for a in (args.best, *AGAINST) if a not in result.policies()]
+    missing = [
+        f"{policy} not in {spec}'s"
+        for policy in (args.best, *AGAINST)
+        for spec in specs
+        if not any(
+            s.policy == policy and s.configuration.startswith(f"{spec}/") for s in result.summaries
+        )
+    ]
     table, met, out_of_reach = paired(result, args.best)
     foam = "" if args.foam == DEFAULT_CALIBRATION else f" --foam {args.foam}"
     lines = [
@@ -96,7 +103,7 @@ def main() -> None:
         "",
         f"The held-out sets {', '.join(f'`{s}`' for s in specs)} pooled under the `{args.foam}` "
         f"calibration, read from their runs: {len(plates)} plates, {len(result.summaries)} "
-        "episodes" + (f"; not in every set's run: {', '.join(missing)}." if missing else "."),
+        "episodes" + (f" ({', '.join(missing)} run)." if missing else "."),
         "",
         *checkpoint_rows(result),
         "",
