@@ -382,10 +382,13 @@ def main() -> None:
         return
     report_ = {"commit": commit(), "plate_seeds": seeds, "policies": policies, "markdown": lines}
     results, block = results_path(args.foam), section(args.foam)
-    for option, name in (("--site-map", "site-map" if args.site_map else ""), ("--tag", args.tag)):
-        if name:
-            results = results.with_name(f"{results.stem}-{name}{results.suffix}")
-            block = f"{block} {option}" + (f" {name}" if option == "--tag" else "")
+    if args.site_map:
+        results, block = results.with_stem(f"{results.stem}-site-map"), f"{block} --site-map"
+    if args.tag:
+        results, block = (
+            results.with_stem(f"{results.stem}-{args.tag}"),
+            f"{block} --tag {args.tag}",
+        )
     publish(results, {**report_, "foam": args.foam}, args.markdown, lines, block)
 
 

@@ -87,13 +87,12 @@ def main() -> None:
     specs = args.sets.split(",")
     result = pooled(specs, args.foam)
     plates = {s.configuration for s in result.summaries}
+    ran = {(s.configuration.partition("/")[0], s.policy) for s in result.summaries}
     missing = [
         f"{policy} not in {spec}'s"
         for policy in (args.best, *AGAINST)
         for spec in specs
-        if not any(
-            s.policy == policy and s.configuration.startswith(f"{spec}/") for s in result.summaries
-        )
+        if (spec, policy) not in ran
     ]
     table, met, out_of_reach = paired(result, args.best)
     foam = "" if args.foam == DEFAULT_CALIBRATION else f" --foam {args.foam}"
