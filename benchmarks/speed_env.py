@@ -10,9 +10,11 @@ as learning does; each row gives wall-clock steps/s and the process's CPU time p
 vector rows time `make_vec` of 1, 2 and 4 (async; with Gymnasium's shared memory and observation
 copies on and off) with each copy's own wall and CPU time in its steps, and, as their baseline in
 the same run, as many envs run free in separate processes, without a vector env. The relief rows
-time new plates with the rangefinder's relief against the computed one. Each row keeps the
-fastest of --repeats runs. --groups picks the groups to run; the others keep their last
-measurement in benchmarks/results/speed_env.json (with --relief-only, speed_env_relief.json).
+time new plates with the rangefinder's relief against the computed one; the precision rows new
+plates with the grid variance in double against single precision (the default), alternating.
+Each row keeps the fastest of --repeats runs. --groups picks the groups to run; the others keep
+their last measurement in benchmarks/results/speed_env.json (with --relief-only,
+speed_env_relief.json).
 
     python benchmarks/speed_env.py [--seed 0] [--repeats 2] [--groups learning,vector,...]
 """
@@ -29,6 +31,7 @@ import resource
 import statistics
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +45,7 @@ from palpate.explore.method.policies import ProposedPolicy
 from palpate.explore.method.settings import EpisodeSettings
 from palpate.sim import SensorParams
 from palpate.sim.agent import PolicyAgent
-from palpate.sim.env import ENV_ID
+from palpate.sim.env import ENV_ID, LEARNING_SETTINGS
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PAPER = {"paper": True}
@@ -64,7 +67,13 @@ VECTOR_VARIANTS = {
     "no shared memory": {"shared_memory": False},
     "shared memory, no copy": {"copy": False},
 }
-GROUPS = ("learning", "paper", "reduced", "fast", "staged", "vector", "relief")
+# The defaults with the candidates' variance in double precision, as before round 9.
+DOUBLE = {
+    "settings": replace(
+        LEARNING_SETTINGS, gp=replace(LEARNING_SETTINGS.gp, grid_precision="double")
+    )
+}
+GROUPS = ("learning", "paper", "reduced", "fast", "staged", "vector", "relief", "precision")
 C01 = {"configuration": str(asset_path("configurations", "c01.txt"))}
 # Press counts that split an episode into the prior + exploration and two halves of mapping.
 STAGES = ((0, 24), (24, 88), (88, 152))
@@ -205,9 +214,12 @@ def vector(
     seed: int,
     repeats: int,
     options: dict[str, Any] | None = None,
+    episodes: int = 1,
 ) -> dict[str, Any]:
     """Steps per second (all sub-environments together) of make_vec over whole warm episodes.
 
+    A run is ``episodes`` episodes of every copy back to back (copy i's k-th on seed
+    ``seed + i + k * envs``), timed as one.
     Every sub-environment presses c01 (its relief cache warm after the first episode), so the
     rows compare like with like; ``envs == 1`` is the same code path with one copy. Each copy's
     own time in its steps, and the sum over steps of the slowest copy's (what lock-step
@@ -224,25 +236,28 @@ def vector(
     )
 
     def episode() -> dict[str, Any]:
-        vec.reset(seed=[seed + i for i in range(envs)], options=C01)
-        vec.action_space.seed(seed)
-        start, steps, done = time.perf_counter(), 0, np.zeros(envs, dtype=bool)
-        times, cpu, resets = [], [], 0
-        while not done.all():
-            _, _, terminated, _, info = vec.step(vec.action_space.sample())
-            if "step_s" not in info:
-                # Gymnasium 1.4 without shared memory: the first step after an explicit reset
-                # of a finished vector autoresets every copy again instead of stepping it.
-                resets += 1
-                continue
-            times.append(info["step_s"])
-            cpu.append(info["step_cpu_s"])
-            steps += envs
-            done |= terminated
+        start, steps, times, cpu, resets = time.perf_counter(), 0, [], [], 0
+        for k in range(episodes):
+            vec.reset(seed=[seed + i + k * envs for i in range(envs)], options=C01)
+            vec.action_space.seed(seed + k)
+            done = np.zeros(envs, dtype=bool)
+            while not done.all():
+                _, _, terminated, _, info = vec.step(vec.action_space.sample())
+                if "step_s" not in info:
+                    # Gymnasium 1.4 without shared memory: the first step after an explicit
+                    # reset of a finished vector autoresets every copy again instead of
+                    # stepping it.
+                    resets += 1
+                    continue
+                times.append(info["step_s"])
+                cpu.append(info["step_cpu_s"])
+                steps += envs
+                done |= terminated
         wall, per_step = time.perf_counter() - start, np.array(times)
         return {
             "steps_per_s": steps / wall,
             "envs": envs,
+            "episodes_per_copy": episodes,
             "wall_s": wall,
             "autoreset_calls": resets,
             "in_steps_s": per_step.sum(axis=0).tolist(),  # each copy's own work
@@ -257,37 +272,45 @@ def vector(
     return row
 
 
-def _alone(kwargs: dict[str, Any], seed: int, barrier: Any, queue: Any) -> None:
-    """One env in its own process: a warm episode, then a timed one started with the others."""
+def _alone(kwargs: dict[str, Any], seeds: list[int], barrier: Any, queue: Any) -> None:
+    """One env in its own process: a warm episode, then one timed run of an episode a seed."""
     env = gymnasium.make(ENV_ID, **kwargs)
 
-    def episode() -> tuple[int, float, float]:
+    def episode(seed: int) -> int:
         env.reset(seed=seed, options=C01)
         env.action_space.seed(seed)
-        start, cpu, steps, done = time.perf_counter(), time.process_time(), 0, False
+        steps, done = 0, False
         while not done:
             _, _, done, _, _ = env.step(env.action_space.sample())
             steps += 1
-        return steps, time.perf_counter() - start, time.process_time() - cpu
+        return steps
 
-    episode()  # renders the relief tiles
+    episode(seeds[0])  # renders the relief tiles
     barrier.wait()
-    queue.put(episode())
+    start, cpu = time.perf_counter(), time.process_time()
+    steps = sum(episode(seed) for seed in seeds)
+    queue.put((steps, time.perf_counter() - start, time.process_time() - cpu))
     env.close()
 
 
-def side_by_side(kwargs: dict[str, Any], envs: int, seed: int, repeats: int) -> dict[str, Any]:
+def side_by_side(
+    kwargs: dict[str, Any], envs: int, seed: int, repeats: int, episodes: int = 1
+) -> dict[str, Any]:
     """Steps per second of ``envs`` independent envs in as many processes at once.
 
-    The same episodes as `vector` (c01, seeds ``seed + i``) without a vector env: no lock-step,
-    no pipes: what two copies get on this machine without a vector env.
+    The same episodes as `vector` (c01, process i's k-th on seed ``seed + i + k * envs``)
+    without a vector env: no lock-step, no pipes: what the copies get on this machine without
+    a vector env.
     """
     context = multiprocessing.get_context("spawn")
 
     def run() -> dict[str, Any]:
         barrier, queue = context.Barrier(envs), context.Queue()
         workers = [
-            context.Process(target=_alone, args=(kwargs, seed + i, barrier, queue))
+            context.Process(
+                target=_alone,
+                args=(kwargs, [seed + i + k * envs for k in range(episodes)], barrier, queue),
+            )
             for i in range(envs)
         ]
         for worker in workers:
@@ -299,6 +322,7 @@ def side_by_side(kwargs: dict[str, Any], envs: int, seed: int, repeats: int) -> 
         return {
             "steps_per_s": steps / max(walls),
             "envs": envs,
+            "episodes_per_copy": episodes,
             "walls_s": walls,
             "cpu_ms_per_step": 1000.0 * sum(c for _, _, c in results) / steps,
             "load_average": os.getloadavg(),
@@ -307,16 +331,33 @@ def side_by_side(kwargs: dict[str, Any], envs: int, seed: int, repeats: int) -> 
     return fastest(run, repeats)
 
 
-def vector_rows(seed: int, repeats: int) -> dict[str, Any]:
+def precision_rows(seed: int, repeats: int) -> dict[str, Any]:
+    """New plates at the defaults, the grid variance in double then single, ``repeats`` rounds.
+
+    The two alternate so that the machine's drift falls on both; each keeps its fastest round
+    and every round's steps/s.
+    """
+    runs: dict[str, list[dict[str, Any]]] = {"double": [], "single (the default)": []}
+    for _ in range(repeats):
+        runs["double"].append(new_plates(DOUBLE, seed))
+        runs["single (the default)"].append(new_plates(LEARNING, seed))
+    return {
+        label: max(rows, key=lambda row: row["steps_per_s"])
+        | {"rounds_steps_per_s": [row["steps_per_s"] for row in rows]}
+        for label, rows in runs.items()
+    }
+
+
+def vector_rows(seed: int, repeats: int, episodes: int = 1) -> dict[str, Any]:
     """make_vec of 1, 2 and 4 in each variant against as many free-running processes."""
     rows: dict[str, Any] = {}
     for envs in (1, 2, 4):
-        alone = side_by_side(LEARNING, envs, seed, repeats)
+        alone = side_by_side(LEARNING, envs, seed, repeats, episodes)
         rows[f"free-running {envs}"] = alone
         for variant, options in VECTOR_VARIANTS.items():
             if envs == 1 and options:
                 continue
-            row = vector(LEARNING, envs, seed, repeats, options)
+            row = vector(LEARNING, envs, seed, repeats, options, episodes)
             row["share_of_free_running"] = row["steps_per_s"] / alone["steps_per_s"]
             rows[f"make_vec {envs}, {variant}"] = row
     return rows
@@ -331,6 +372,12 @@ def main() -> None:
     )
     parser.add_argument(
         "--relief-only", action="store_true", help="time only the relief rows (new plates)"
+    )
+    parser.add_argument(
+        "--vector-episodes",
+        type=int,
+        default=4,
+        help="episodes a copy in each timed run of the vector rows (default 4)",
     )
     args = parser.parse_args()
     if args.relief_only:
@@ -352,10 +399,13 @@ def main() -> None:
             label, kwargs, full = settings[group]
             write({label: rows_of(kwargs, args.seed, args.repeats, full)}, args, "speed_env")
         elif group == "vector":
-            rows = vector_rows(args.seed, args.repeats)
+            rows = vector_rows(args.seed, args.repeats, args.vector_episodes)
             write({"vector (defaults)": rows}, args, "speed_env")
         elif group == "relief":
             write({"relief (random, new plates)": relief_rows(args.seed)}, args, "speed_env")
+        elif group == "precision":
+            rows = precision_rows(args.seed, args.repeats)
+            write({"grid precision (random, new plates)": rows}, args, "speed_env")
 
 
 def write(rows: dict[str, Any], args: argparse.Namespace, name: str) -> None:

@@ -69,10 +69,13 @@ _RESET_OPTIONS = ("configuration",)
 REWARDS = ("cross_entropy", "average_precision")
 # The env's defaults are for learning (docs/gymnasium.md): theta refitted at every 8th press, a
 # cadence chosen from benchmarks/refit_cadence.py (how far the reward moves against the full
-# refit's), and the relief computed from the holes' circles and the beads' spheres rather than
-# ray cast. `paper=True` gives the paper's settings instead (what `palpate run` uses).
+# refit's), the candidates' variance in single precision (the observation is float32 anyway),
+# and the relief computed from the holes' circles and the beads' spheres rather than ray cast.
+# `paper=True` gives the paper's settings instead (what `palpate run` uses).
 LEARNING_REFIT_EVERY = 8
-LEARNING_SETTINGS = EpisodeSettings(gp=GPParams(refit_every=LEARNING_REFIT_EVERY))
+LEARNING_SETTINGS = EpisodeSettings(
+    gp=GPParams(refit_every=LEARNING_REFIT_EVERY, grid_precision="single")
+)
 LEARNING_SENSOR = SensorParams(renderer="computed")
 
 Configuration = BeadConfiguration | str | PathLike[str]
@@ -128,7 +131,8 @@ class EmbeddedBeadsEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
 
     Defaults are for learning: the candidate-grid reward, theta refitted at every
     `LEARNING_REFIT_EVERY`-th press (`LEARNING_SETTINGS`; the Newton mode still moves at every
-    press) and the computed relief (`LEARNING_SENSOR`, `sim.computed_relief`). ``paper=True``
+    press), the grid variance's product in single precision (`GPParams.grid_precision`) and
+    the computed relief (`LEARNING_SENSOR`, `sim.computed_relief`). ``paper=True``
     makes the defaults the paper's (`EpisodeSettings()`, `SensorParams()`, the metric-grid
     reward): the steps `palpate run` takes. Arguments given explicitly win over either set.
 

@@ -519,8 +519,10 @@ def test_the_defaults_are_for_learning_and_the_paper_is_one_option_away():
     assert env.settings == LEARNING_SETTINGS and env.sensor == LEARNING_SENSOR
     assert env.settings.gp.refit_every == LEARNING_REFIT_EVERY > 1
     assert env.sensor.renderer == "computed"
-    # Everything but the refit cadence is the paper's.
-    assert env.settings == EpisodeSettings(gp=GPParams(refit_every=LEARNING_REFIT_EVERY))
+    # Everything but the refit cadence and the grid variance's precision is the paper's.
+    assert env.settings == EpisodeSettings(
+        gp=GPParams(refit_every=LEARNING_REFIT_EVERY, grid_precision="single")
+    )
     assert env.sensor == SensorParams(renderer="computed")
     paper = gymnasium.make(ENV_ID, paper=True).unwrapped
     assert paper.reward_grid == "metric" and paper.paper

@@ -191,6 +191,28 @@ def test_chunked_and_grid_predictions_equal_the_direct_ones():
     np.testing.assert_allclose(g_var.ravel(), var, atol=1e-10)
 
 
+@pytest.mark.parametrize("chunk_bytes", [4096, 2**25])
+def test_single_precision_grid_variance_stays_within_float32_of_the_double(chunk_bytes):
+    X, y = _data(seed=6, n=60)
+    double = LaplaceGPC(theta=THETA, optimize=False).fit(X, y)
+    single = LaplaceGPC(
+        theta=THETA, optimize=False, chunk_bytes=chunk_bytes, grid_precision="single"
+    ).fit(X, y)
+    grid = Workspace(0, 120, 0, 100).grid(2.5)
+    mean, var = double.latent_grid(grid)
+    s_mean, s_var = single.latent_grid(grid)
+    np.testing.assert_array_equal(s_mean, mean)  # the mean stays double
+    np.testing.assert_allclose(s_var, var, rtol=1e-4, atol=1e-5 * THETA[1] ** 2)
+    assert not np.array_equal(s_var, var)  # the product did run in single precision
+    assert s_var.dtype == np.float64
+
+
+def test_grid_precision_must_be_double_or_single():
+    with pytest.raises(ConfigurationError, match="grid_precision"):
+        LaplaceGPC(grid_precision="half")
+    assert GPParams(grid_precision="single").build().grid_precision == "single"
+
+
 def test_chunk_size_bounds_the_kernel_block():
     gp = LaplaceGPC(chunk_bytes=2**20)
     X, y = _data(n=64)
