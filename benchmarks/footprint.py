@@ -8,6 +8,10 @@ false-positive rate. Writes benchmarks/results/footprint.json and benchmarks/fig
     nice -n 10 .venv/bin/python benchmarks/footprint.py [--seeds 96] [--depths 8,10,11,12,12.5]
         [--foam paper|reference]
 
+``--holes`` measures a lone bead at several holes; with ``--around`` each in eight directions
+(both ways along the row, the column and the two diagonals), so that a press between four holes,
+where a cover's presses sit, is measured in every quadrant (footprint_around[_FOAM].json).
+
 ``--foam`` measures another calibration of the contact model (`palpate.sim.calibration`); its
 results go to footprint_NAME.json and footprint_NAME.png unless --out and --figure say otherwise.
 
@@ -49,6 +53,11 @@ TARGET = (5, 17)  # the bead whose footprint is measured, mid-plate
 # the target bead with neighbours beside it, not the neighbours themselves.
 NEIGHBOURS = ((5, 16), (4, 17), (4, 16))
 DIRECTIONS = {"row (+x)": (1.0, 0.0), "column (+y)": (0.0, 1.0), "diagonal": (1.0, 1.0)}
+# Every way out of a hole along the lattice: the axes reach the next hole at 8.5 mm, the
+# diagonals pass between four holes (6.0 mm from each) first.
+AXES = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
+DIAGONALS = {"+x+y": (1.0, 1.0), "-x+y": (-1.0, 1.0), "-x-y": (-1.0, -1.0), "+x-y": (1.0, -1.0)}
+AROUND = AXES | DIAGONALS
 STEP_MM = 0.5
 MAX_OFFSET_MM = 10.0
 
@@ -93,6 +102,7 @@ def press_series(
     params: PerceptionParams,
     sensor: SensorParams | None = None,
     target: tuple[int, int] = TARGET,
+    directions: dict[str, tuple[float, float]] = DIRECTIONS,
 ) -> list[Press]:
     """Every (direction, offset, seed) press around the bead in hole ``target`` (row, col)."""
     sensor = sensor or SensorParams()
@@ -103,7 +113,7 @@ def press_series(
     try:
         for seed in seeds:
             rig = SimRig(configuration, seed=seed, sensor=sensor, plate=plate, device=device)
-            for k, (name, (ux, uy)) in enumerate(DIRECTIONS.items()):
+            for k, (name, (ux, uy)) in enumerate(directions.items()):
                 norm = math.hypot(ux, uy)
                 # The axis press is the same point in every direction: each direction presses
                 # it under a seed of its own, so that the axis gets as many draws as any offset.
@@ -168,13 +178,15 @@ def false_positives(
     }
 
 
-def summarize(presses: list[Press], depth_mm: float) -> dict:
+def summarize(
+    presses: list[Press], depth_mm: float, directions: dict[str, tuple[float, float]] = DIRECTIONS
+) -> dict:
     """The pooled footprint, the radii, and each direction's curve."""
     d = np.array([p.offset_mm for p in presses])
     footprint = estimate_footprint(d, [p.felt_bead for p in presses], press_depth_mm=depth_mm)
     anything = estimate_footprint(d, [p.any_cluster for p in presses], press_depth_mm=depth_mm)
     by_direction = {}
-    for name in DIRECTIONS:
+    for name in directions:
         mine = [p for p in presses if p.direction == name]
         curve = estimate_footprint(
             [p.offset_mm for p in mine], [p.felt_bead for p in mine], press_depth_mm=depth_mm
@@ -215,6 +227,11 @@ def main() -> None:
         default="",
         help="ROW,COL;ROW,COL...: a lone bead's footprint at each of these holes instead (at the "
         "first of --depths), into footprint_holes[_FOAM].json",
+    )
+    parser.add_argument(
+        "--around",
+        action="store_true",
+        help="with --holes: eight directions at each hole, into footprint_around[_FOAM].json",
     )
     args = parser.parse_args()
     if args.holes:
@@ -272,13 +289,25 @@ STEEP_MM = (5.5, 6.0, 6.5, 7.0)
 
 
 def _hole_footprint(job: tuple) -> dict:
-    """The lone-bead footprint (as JSON) of one hole: a worker's share of `by_hole`."""
-    hole, plate, seeds, params, sensor = job
+    """The lone-bead footprint (as JSON) of one hole, and each direction's counts felt.
+
+    A worker's share of `by_hole`.
+    """
+    hole, plate, seeds, params, sensor, directions = job
     print(f"hole {hole} ...", file=sys.stderr)
     lone = BeadConfiguration.from_holes([hole])
-    return summarize(
-        press_series(lone, plate, seeds, params, sensor, target=hole), plate.press_depth_mm
-    )["footprint"]
+    presses = press_series(lone, plate, seeds, params, sensor, hole, directions)
+    felt = {
+        name: [
+            sum(p.felt_bead for p in presses if p.direction == name and p.offset_mm == d)
+            for d in offsets()
+        ]
+        for name in directions
+    }
+    return {
+        **summarize(presses, plate.press_depth_mm, directions)["footprint"],
+        "by_direction": felt,
+    }
 
 
 def by_hole(args: argparse.Namespace) -> None:
@@ -298,7 +327,8 @@ def by_hole(args: argparse.Namespace) -> None:
         range(args.seeds),
     )
     started = time.perf_counter()
-    jobs = [(hole, plate, seeds, params, sensor) for hole in holes]
+    directions = AROUND if args.around else DIRECTIONS
+    jobs = [(hole, plate, seeds, params, sensor, directions) for hole in holes]
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         found = list(pool.map(_hole_footprint, jobs))
     curves = {f"{hole[0]},{hole[1]}": curve for hole, curve in zip(holes, found, strict=True)}
@@ -316,9 +346,13 @@ def by_hole(args: argparse.Namespace) -> None:
         "seeds": args.seeds,
         "holes": curves,
         "steep": steep,
+        "directions": list(directions),
         "wall_s": time.perf_counter() - started,
     }
-    out = args.out or DEFAULT_OUT.with_name(f"footprint_holes{_suffix(args.foam)}.json")
+    if args.around:
+        results["axes_against_diagonals"] = axes_against_diagonals(curves, len(seeds))
+    name = "footprint_around" if args.around else "footprint_holes"
+    out = args.out or DEFAULT_OUT.with_name(f"{name}{_suffix(args.foam)}.json")
     out.write_text(json.dumps(results, indent=1) + "\n")
     print(f"{'hole':>8} " + " ".join(f"{o:>6g}" for o in STEEP_MM))
     for name, curve in curves.items():
@@ -327,7 +361,43 @@ def by_hole(args: argparse.Namespace) -> None:
     print(
         "homogeneity p: " + ", ".join(f"{o} mm {v['homogeneity_p']:.3g}" for o, v in steep.items())
     )
+    for offset, row in results.get("axes_against_diagonals", {}).items():
+        print(
+            f"{offset} mm: axes {row['axes']:.3f} ({row['axes_presses']}), diagonals "
+            f"{row['diagonals']:.3f} ({row['diagonals_presses']}), Fisher p {row['fisher_p']:.3g}"
+        )
     print(f"wrote {out}")
+
+
+def axes_against_diagonals(curves: dict[str, dict], seeds: int) -> dict[str, dict]:
+    """At each of `STEEP_MM`, the share felt along the axes and along the diagonals, all holes.
+
+    Every direction of every hole presses each offset once per seed (the axis press included),
+    so a class's presses are its directions times holes times seeds. Fisher's exact test
+    (`scipy.stats.fisher_exact`) says whether the two classes differ beyond sampling.
+    """
+    from scipy.stats import fisher_exact
+
+    out = {}
+    for offset in STEEP_MM:
+        k = offsets().tolist().index(offset)
+        felt = {
+            group: sum(c["by_direction"][name][k] for c in curves.values() for name in names)
+            for group, names in (("axes", AXES), ("diagonals", DIAGONALS))
+        }
+        pressed = {
+            group: len(names) * len(curves) * seeds
+            for group, names in (("axes", AXES), ("diagonals", DIAGONALS))
+        }
+        table = [[felt[g], pressed[g] - felt[g]] for g in ("axes", "diagonals")]
+        out[f"{offset:g}"] = {
+            "axes": felt["axes"] / pressed["axes"],
+            "axes_presses": pressed["axes"],
+            "diagonals": felt["diagonals"] / pressed["diagonals"],
+            "diagonals_presses": pressed["diagonals"],
+            "fisher_p": float(fisher_exact(table)[1]),
+        }
+    return out
 
 
 def print_table(results: dict) -> None:

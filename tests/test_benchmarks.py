@@ -765,7 +765,7 @@ def test_footprint_by_hole_measures_each_hole_and_tests_them_together(monkeypatc
     footprint = _load("footprint", monkeypatch)
     out = tmp_path / "holes.json"
     args = argparse.Namespace(
-        holes="5,17;2,4", depths="12", seeds=1, foam="paper", out=out, workers=1
+        holes="5,17;2,4", depths="12", seeds=1, foam="paper", out=out, workers=1, around=False
     )
     footprint.by_hole(args)
     results = json.loads(out.read_text())
@@ -776,6 +776,31 @@ def test_footprint_by_hole_measures_each_hole_and_tests_them_together(monkeypatc
     steep = results["steep"]["6"]
     assert steep["presses"] == [3, 3]
     assert steep["felt"] == [c["felt"][12] for c in results["holes"].values()]
+
+
+@pytest.mark.slow
+def test_footprint_around_presses_every_quadrant_and_sets_axes_against_diagonals(
+    monkeypatch, tmp_path
+):
+    import argparse
+
+    footprint = _load("footprint", monkeypatch)
+    out = tmp_path / "around.json"
+    args = argparse.Namespace(
+        holes="5,17", depths="12", seeds=1, foam="paper", out=out, workers=1, around=True
+    )
+    footprint.by_hole(args)
+    results = json.loads(out.read_text())
+    curve = results["holes"]["5,17"]
+    assert curve["presses"] == [8] * 21  # one seed, eight directions
+    assert set(curve["by_direction"]) == set(footprint.AXES) | set(footprint.DIAGONALS)
+    k = footprint.offsets().tolist().index(6.0)
+    row = results["axes_against_diagonals"]["6"]
+    axes = sum(curve["by_direction"][name][k] for name in footprint.AXES)
+    assert row["axes_presses"] == row["diagonals_presses"] == 4
+    assert row["axes"] == axes / 4
+    assert row["axes"] * 4 + row["diagonals"] * 4 == curve["felt"][k]
+    assert 0.0 <= row["fisher_p"] <= 1.0
 
 
 def test_pooled_sets_are_named_as_heldout_ran_them_and_keep_their_plates_apart(
