@@ -40,6 +40,7 @@ from palpate.explore.sweeps.summaries import EpisodeSpec, EpisodeSummary, SweepR
 from palpate.sim import SimRig
 from palpate.sim.calibration import CALIBRATIONS, DEFAULT_CALIBRATION
 from palpate.sim.families import (
+    EIGHTH_HELDOUT_SEED,
     FIFTH_HELDOUT_SEED,
     FOURTH_HELDOUT_SEED,
     NEW_HELDOUT_SEED,
@@ -61,6 +62,7 @@ HELD_OUT = (
     FIFTH_HELDOUT_SEED,
     SIXTH_HELDOUT_SEED,
     SEVENTH_HELDOUT_SEED,
+    EIGHTH_HELDOUT_SEED,
 )
 MARKS = (8, 16, 32, 64)
 BUDGET = Budget(8, 16, 80)  # the third held-out set's

@@ -15,7 +15,8 @@ default ``--set new`` is the fresh set's run as it was. ``--set fourth`` runs th
 the fifth (`fifth_heldout_set()`: run it with ``--per-family 3 --lone 12``, three times the
 fourth's plates), ``--set sixth`` the sixth (`sixth_heldout_set()`, the fifth's make-up on a new
 seed, after the footprint was measured again), ``--set seventh`` the seventh (the same make-up on
-another seed, after `search-footprint-mapped` was added). ``--empty-first N`` starts the
+another seed, after `search-footprint-mapped` was added), ``--set eighth`` the eighth (the same
+make-up on another seed, no method changed). ``--empty-first N`` starts the
 empty plate's rig seeds at N: seeds 0-29 replay the same episodes in every set. ``--foam
 reference`` runs a set under the `reference` foam calibration (`palpate.sim.calibration`; the
 rig reports that calibration's footprint, which the policies read, and the coverage bound uses
@@ -59,6 +60,7 @@ from palpate.explore.sweeps.summaries import SweepResult
 from palpate.explore.views.tables import markdown_lines, text_table
 from palpate.sim.calibration import CALIBRATIONS, DEFAULT_CALIBRATION
 from palpate.sim.families import (
+    EIGHTH_HELDOUT_SEED,
     FAMILIES,
     FIFTH_HELDOUT_SEED,
     FOURTH_HELDOUT_SEED,
@@ -66,6 +68,7 @@ from palpate.sim.families import (
     SEVENTH_HELDOUT_SEED,
     SIXTH_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
+    eighth_heldout_set,
     fifth_heldout_set,
     fourth_heldout_set,
     generate_family,
@@ -175,6 +178,17 @@ SETS = {
         ROOT / "benchmarks" / "results" / "heldout-seventh.json",
         ROOT / "runs" / "heldout-seventh",
         "benchmarks/heldout.py --set seventh",
+    ),
+    "eighth": HeldoutSet(
+        "eighth",
+        EIGHTH_HELDOUT_SEED,
+        eighth_heldout_set,
+        "The eighth held-out set (`eighth_heldout_set()`, the fifth set's make-up, no method "
+        "changed since the seventh",
+        ("proposed", "random", "raster", "search-footprint-paced"),
+        ROOT / "benchmarks" / "results" / "heldout-eighth.json",
+        ROOT / "runs" / "heldout-eighth",
+        "benchmarks/heldout.py --set eighth",
     ),
     # The third set's make-up drawn from the development seed: a tuning plate set that runs
     # this script end to end (the held-out seeds' plates stay unseen).

@@ -15,6 +15,7 @@ from palpate.sim.geometry import PlateGeometry
 from palpate.sim.plate import BeadConfiguration, generate
 
 __all__ = [
+    "EIGHTH_HELDOUT_SEED",
     "FAMILIES",
     "FIFTH_HELDOUT_SEED",
     "FIRST_FAMILIES",
@@ -24,6 +25,7 @@ __all__ = [
     "SEVENTH_HELDOUT_SEED",
     "SIXTH_HELDOUT_SEED",
     "THIRD_HELDOUT_SEED",
+    "eighth_heldout_set",
     "family_set",
     "fifth_heldout_set",
     "fourth_heldout_set",
@@ -63,6 +65,10 @@ SIXTH_HELDOUT_SEED = 31_415
 # it was drawn, once `search-footprint-mapped` was added and while its tuning runs went on: the
 # fifth set's make-up (`seventh_heldout_set`), so the three read side by side.
 SEVENTH_HELDOUT_SEED = 17_320
+# The seed of the eighth held-out set (issue 19's seventh fresh round), chosen before any plate of
+# it was drawn, with no method changed since the seventh: the fifth set's make-up
+# (`eighth_heldout_set`), a fourth set to pool with the other three.
+EIGHTH_HELDOUT_SEED = 22_360
 
 # 5 x 5 capitals, drawn top row first; "#" is a bead.
 _FONT = {
@@ -345,6 +351,13 @@ def seventh_heldout_set(
 ) -> dict[str, BeadConfiguration]:
     """The seventh held-out set: `lone_heavy_set` under `SEVENTH_HELDOUT_SEED` (fifth's make-up)."""
     return lone_heavy_set(SEVENTH_HELDOUT_SEED, per_family, lone_per_family)
+
+
+def eighth_heldout_set(
+    per_family: int = 3, lone_per_family: int = 12
+) -> dict[str, BeadConfiguration]:
+    """The eighth held-out set: `lone_heavy_set` under `EIGHTH_HELDOUT_SEED` (fifth's make-up)."""
+    return lone_heavy_set(EIGHTH_HELDOUT_SEED, per_family, lone_per_family)
 
 
 def lone_heavy_set(

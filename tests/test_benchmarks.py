@@ -531,6 +531,10 @@ def test_heldout_fourth_set_and_the_reference_calibration_have_their_own_runs_an
     assert seventh.seed not in {s.seed for name, s in heldout.SETS.items() if name != "seventh"}
     assert list(seventh.draw(3, 12)) == list(fifth.draw(3, 12))  # the fifth's make-up
     assert seventh.out.name == "heldout-seventh" and "search-footprint-paced" in seventh.methods
+    eighth = heldout.SETS["eighth"]
+    assert eighth.seed not in {s.seed for name, s in heldout.SETS.items() if name != "eighth"}
+    assert list(eighth.draw(3, 12)) == list(fifth.draw(3, 12))
+    assert eighth.out.name == "heldout-eighth" and "search-footprint-paced" in eighth.methods
     again = heldout.as_rerun(fifth, "footprint96", heldout.RERUNS["footprint96"])
     assert again.script == "benchmarks/heldout.py --set fifth --rerun footprint96"
     assert again.results.name == "heldout-fifth-footprint96.json" and again.out != fifth.out
@@ -812,7 +816,7 @@ def test_pooled_sets_are_named_as_heldout_ran_them_and_keep_their_plates_apart(
     again = pooled.named_set("fifth:footprint96", "reference")
     assert again.out.name == "heldout-fifth-reference-footprint96"
     assert pooled.named_set("sixth", "paper") == pooled.SETS["sixth"]
-    for wrong in ("eighth", "fifth:nope"):
+    for wrong in ("ninth", "fifth:nope"):
         with pytest.raises(SystemExit, match="--sets: unknown"):
             pooled.named_set(wrong, "paper")
     held = pooled.SETS["sixth"]._replace(out=tmp_path / "run")
