@@ -1,7 +1,9 @@
 """Time the method's hot paths: one planning step (warm refit + acquisition) and the metrics.
 
-Compares against the composition a user would write with scikit-learn's GPC and a Python loop
-over scipy.stats.qmc.discrepancy, measured in the same run. Writes benchmarks/results/.
+Also times the same step with theta fixed, with a staged refit and with the candidates' variance
+in single precision (`GPParams.grid_precision`). Compares against the composition a user would
+write with scikit-learn's GPC and a Python loop over scipy.stats.qmc.discrepancy, measured in the
+same run. Writes benchmarks/results/.
 
     python benchmarks/speed_explore.py [--repeats 15] [--clock cpu] [--sizes 50,150,450,1000]
 
@@ -174,6 +176,11 @@ def run(args: argparse.Namespace) -> None:
         row["staged_5_step_ms"] = planning_step(n, max(3, repeats // 3), rng, refit_every=5)[
             "step_ms"
         ]
+        # The paper's step with the candidates' variance in single precision (the env's
+        # default, not the paper's): what that alone would buy.
+        single = planning_step(n, repeats, rng, grid_precision="single")
+        row["single_grid_step_ms"] = single["step_ms"]
+        row["single_grid_acquisition_ms"] = single["acquisition_ms"]
         rows[n] = row
         baseline = (
             f"sklearn+scipy loop {row['baseline_step_ms']:8.1f} ms  ({row['speedup']:.0f}x)"
@@ -183,7 +190,8 @@ def run(args: argparse.Namespace) -> None:
         print(
             f"n={n:4d}  step {row['step_ms']:7.1f} ms (refit {row['refit_ms']:6.1f}, "
             f"acquisition {row['acquisition_ms']:5.1f}; theta fixed "
-            f"{row['theta_fixed_step_ms']:6.1f}, staged x5 {row['staged_5_step_ms']:6.1f})  "
+            f"{row['theta_fixed_step_ms']:6.1f}, staged x5 {row['staged_5_step_ms']:6.1f}, "
+            f"single-precision grid {row['single_grid_step_ms']:6.1f})  "
             f"metrics {row['metrics_ms']:6.1f} ms  {baseline}"
         )
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
