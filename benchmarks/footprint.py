@@ -370,25 +370,25 @@ def by_hole(args: argparse.Namespace) -> None:
 
 
 def axes_against_diagonals(curves: dict[str, dict], seeds: int) -> dict[str, dict]:
-    """At each of `STEEP_MM`, the share felt along the axes and along the diagonals, all holes.
+    """Where the curve is steep, the share felt along the axes and along the diagonals.
 
-    Every direction of every hole presses each offset once per seed (the axis press included),
-    so a class's presses are its directions times holes times seeds. Fisher's exact test
-    (`scipy.stats.fisher_exact`) says whether the two classes differ beyond sampling.
+    At every offset where the holes' pooled P(felt) lies between 0.02 and 0.98 (the other
+    offsets cannot tell directions apart). Every direction of every hole presses each offset
+    once per seed, so a class's presses are its directions times holes times seeds. Fisher's
+    exact test (`scipy.stats.fisher_exact`) says whether the two classes differ beyond sampling.
     """
     from scipy.stats import fisher_exact
 
+    classes = (("axes", AXES), ("diagonals", DIAGONALS))
+    pressed = {group: len(names) * len(curves) * seeds for group, names in classes}
     out = {}
-    for offset in STEEP_MM:
-        k = offsets().tolist().index(offset)
+    for k, offset in enumerate(offsets().tolist()):
         felt = {
             group: sum(c["by_direction"][name][k] for c in curves.values() for name in names)
-            for group, names in (("axes", AXES), ("diagonals", DIAGONALS))
+            for group, names in classes
         }
-        pressed = {
-            group: len(names) * len(curves) * seeds
-            for group, names in (("axes", AXES), ("diagonals", DIAGONALS))
-        }
+        if not 0.02 < sum(felt.values()) / sum(pressed.values()) < 0.98:
+            continue
         table = [[felt[g], pressed[g] - felt[g]] for g in ("axes", "diagonals")]
         out[f"{offset:g}"] = {
             "axes": felt["axes"] / pressed["axes"],

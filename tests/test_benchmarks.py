@@ -798,13 +798,19 @@ def test_footprint_around_presses_every_quadrant_and_sets_axes_against_diagonals
     curve = results["holes"]["5,17"]
     assert curve["presses"] == [8] * 21  # one seed, eight directions
     assert set(curve["by_direction"]) == set(footprint.AXES) | set(footprint.DIAGONALS)
-    k = footprint.offsets().tolist().index(6.0)
-    row = results["axes_against_diagonals"]["6"]
-    axes = sum(curve["by_direction"][name][k] for name in footprint.AXES)
-    assert row["axes_presses"] == row["diagonals_presses"] == 4
-    assert row["axes"] == axes / 4
-    assert row["axes"] * 4 + row["diagonals"] * 4 == curve["felt"][k]
-    assert 0.0 <= row["fisher_p"] <= 1.0
+    rows = results["axes_against_diagonals"]
+    for k, offset in enumerate(footprint.offsets().tolist()):
+        share = curve["felt"][k] / 8
+        if f"{offset:g}" not in rows:  # only where the curve is steep
+            assert not 0.02 < share < 0.98
+            continue
+        row = rows[f"{offset:g}"]
+        axes = sum(curve["by_direction"][name][k] for name in footprint.AXES)
+        assert row["axes_presses"] == row["diagonals_presses"] == 4
+        assert row["axes"] == axes / 4
+        assert row["axes"] * 4 + row["diagonals"] * 4 == curve["felt"][k]
+        assert 0.0 <= row["fisher_p"] <= 1.0
+    assert rows and curve["felt"][0] == 8 and "0" not in rows  # on the bead: felt every time
 
 
 def test_pooled_sets_are_named_as_heldout_ran_them_and_keep_their_plates_apart(
