@@ -762,17 +762,21 @@ def test_lone_coverage_reads_each_lone_episodes_presses_and_beads(monkeypatch, t
     assert (episode.felt is None) == (episode.first_felt[0] is None)
 
 
-@pytest.mark.slow
-def test_footprint_by_hole_measures_each_hole_and_tests_them_together(monkeypatch, tmp_path):
+def _by_hole(footprint, out, holes, around):
+    """`footprint.by_hole` on one seed at 12 mm, one process; its results."""
     import argparse
 
-    footprint = _load("footprint", monkeypatch)
-    out = tmp_path / "holes.json"
     args = argparse.Namespace(
-        holes="5,17;2,4", depths="12", seeds=1, foam="paper", out=out, workers=1, around=False
+        holes=holes, depths="12", seeds=1, foam="paper", out=out, workers=1, around=around
     )
     footprint.by_hole(args)
-    results = json.loads(out.read_text())
+    return json.loads(out.read_text())
+
+
+@pytest.mark.slow
+def test_footprint_by_hole_measures_each_hole_and_tests_them_together(monkeypatch, tmp_path):
+    footprint = _load("footprint", monkeypatch)
+    results = _by_hole(footprint, tmp_path / "holes.json", "5,17;2,4", around=False)
     assert list(results["holes"]) == ["5,17", "2,4"]
     for curve in results["holes"].values():
         assert curve["presses"] == [3] * 21  # one seed, three directions
@@ -786,15 +790,8 @@ def test_footprint_by_hole_measures_each_hole_and_tests_them_together(monkeypatc
 def test_footprint_around_presses_every_quadrant_and_sets_axes_against_diagonals(
     monkeypatch, tmp_path
 ):
-    import argparse
-
     footprint = _load("footprint", monkeypatch)
-    out = tmp_path / "around.json"
-    args = argparse.Namespace(
-        holes="5,17", depths="12", seeds=1, foam="paper", out=out, workers=1, around=True
-    )
-    footprint.by_hole(args)
-    results = json.loads(out.read_text())
+    results = _by_hole(footprint, tmp_path / "around.json", "5,17", around=True)
     curve = results["holes"]["5,17"]
     assert curve["presses"] == [8] * 21  # one seed, eight directions
     assert set(curve["by_direction"]) == set(footprint.AXES) | set(footprint.DIAGONALS)
