@@ -167,6 +167,7 @@ def run(args: argparse.Namespace) -> None:
     print(f"BLAS threads: {args.blas_threads}; clock: {args.clock}; load {os.getloadavg()}")
     for n in (int(size) for size in args.sizes.split(",")):
         repeats = args.repeats if n < 1000 else max(3, args.repeats // 5)
+        same_draw = copy.deepcopy(rng)  # the single-precision step's: the same training set
         row = planning_step(n, repeats, rng)
         row["metrics_ms"] = metrics_step(n, max(3, repeats // 3), rng)
         if n <= 450:  # the composition takes minutes at n = 1000
@@ -177,8 +178,8 @@ def run(args: argparse.Namespace) -> None:
             "step_ms"
         ]
         # The paper's step with the candidates' variance in single precision (the env's
-        # default, not the paper's): what that alone would buy.
-        single = planning_step(n, repeats, rng, grid_precision="single")
+        # default, not the paper's) on the step's own training set: what that alone would buy.
+        single = planning_step(n, repeats, same_draw, grid_precision="single")
         row["single_grid_step_ms"] = single["step_ms"]
         row["single_grid_acquisition_ms"] = single["acquisition_ms"]
         rows[n] = row
