@@ -218,13 +218,13 @@ def vector(
 ) -> dict[str, Any]:
     """Steps per second (all sub-environments together) of make_vec over whole warm episodes.
 
-    A run is ``episodes`` episodes of every copy back to back (copy i's k-th on seed
-    ``seed + i + k * envs``), timed as one.
     Every sub-environment presses c01 (its relief cache warm after the first episode), so the
     rows compare like with like; ``envs == 1`` is the same code path with one copy. Each copy's
     own time in its steps, and the sum over steps of the slowest copy's (what lock-step
-    stepping waits for), split the wall time into work, waiting and the pipes. ``options`` go
-    to the vector env (``shared_memory``, ``copy``).
+    stepping waits for), split the wall time into work, waiting and the rest (the resets, the
+    pipes). ``options`` go to the vector env (``shared_memory``, ``copy``). A timed run is
+    ``episodes`` episodes of every copy back to back, resets included (copy i's k-th on seed
+    ``seed + i + k * envs``).
     """
     vec = gymnasium.make_vec(
         ENV_ID,

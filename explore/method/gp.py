@@ -519,7 +519,8 @@ class LaplaceGPC:
     def latent_grid(self, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
         """Predictive latent mean and variance over a grid, each ``(ny, nx)``.
 
-        Same values as `latent` on ``grid.points()``, faster and in little memory: the kernel
+        Same values as `latent` on ``grid.points()`` (the variance to about 1e-5 relative with
+        ``grid_precision="single"``), faster and in little memory: the kernel
         separates along x and y, so the mean is one ``(ny, n) @ (n, nx)`` product and the
         variance of a block of grid rows one triangular product ``L^-1 (W^1/2 k)`` whose right
         side is built from the x and y factors; no block larger than ``chunk_bytes`` is formed.
