@@ -31,11 +31,16 @@ from heldout import (
     under_foam,
 )
 
+from palpate.explore.sweeps.bounds import family_of
+from palpate.explore.sweeps.compare import differences_by
 from palpate.explore.sweeps.reading import load_sweep
 from palpate.explore.sweeps.summaries import EpisodeSummary, SweepResult
 from palpate.sim.calibration import CALIBRATIONS, DEFAULT_CALIBRATION
 
 BEST = "search-footprint-paced"  # the policy named best since the fourth set
+MARKS = (8, 16, 32, 64)
+# The by-family table's metrics: (results' name, the table's).
+FAMILY_METRICS = (("ap_clusters", "AP"), ("recall_groups", "groups found"))
 
 
 def named_set(spec: str, foam: str) -> HeldoutSet:
@@ -77,6 +82,31 @@ def pooled(specs: Sequence[str], foam: str) -> SweepResult:
     return SweepResult(Path("pooled"), summaries)
 
 
+def family_rows(result: SweepResult, best: str, against: str) -> list[str]:
+    """``best`` minus ``against`` by family at each mark: where the pooled lead comes from."""
+    family = {
+        metric: differences_by(result, best, against, metric, MARKS, _family)
+        for metric, _ in FAMILY_METRICS
+    }
+    marks = [f"+{k}" for k in MARKS]
+    lines = [
+        "| family | pairs | "
+        + " | ".join(f"{name} {m}" for _, name in FAMILY_METRICS for m in marks)
+        + " |",
+        "|---|---|" + "---|" * (len(FAMILY_METRICS) * len(MARKS)),
+    ]
+    for name in family[FAMILY_METRICS[0][0]]:
+        pairs = family[FAMILY_METRICS[0][0]][name][0]
+        cells = [f"{v:+.3f}" for metric, _ in FAMILY_METRICS for v in family[metric][name][1]]
+        lines.append(f"| {name} | {pairs} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _family(configuration: str) -> str:
+    """A pooled plate's family: its name after the set's prefix."""
+    return family_of(configuration.partition("/")[2])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sets", required=True, help="sets to pool: name or name:rerun, ...")
@@ -110,6 +140,11 @@ def main() -> None:
         "winnable is the share of pairs in which the baseline had not found every group):",
         "",
         *table,
+        "",
+        f"`{args.best}` minus the raster by family, mean over the pairs (AP, share of groups "
+        "found):",
+        "",
+        *family_rows(result, args.best, "raster"),
         "",
         target_lines(args.best, met, {}, {}, 0, "", out_of_reach)[0],
     ]

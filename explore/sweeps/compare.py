@@ -7,7 +7,7 @@ their difference is tested with the Wilcoxon signed-rank test and counted as pai
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +19,7 @@ __all__ = [
     "PairedComparison",
     "at_mark",
     "compare",
+    "differences_by",
     "felt_within",
     "presses_to_recall",
     "winnable",
@@ -144,3 +145,43 @@ def winnable(
     ours = _by_pair(result, first, metric, k, None)
     theirs = _by_pair(result, second, metric, k, None)
     return sum(1 for key in set(ours) & set(theirs) if theirs[key] < top - 1e-12)
+
+
+def differences_by(
+    result: SweepResult,
+    first: str,
+    second: str,
+    metric: str,
+    marks: Sequence[int | None],
+    group: Callable[[str], str],
+) -> dict[str, tuple[int, list[float]]]:
+    """Mean of ``first`` minus ``second`` at each mark over their common pairs, by group.
+
+    Args:
+        result: The episodes.
+        first: The policy whose values are taken first.
+        second: The one subtracted.
+        metric: The metric.
+        marks: The marks (samples past the prior; None: the last press).
+        group: Names a configuration's group (its family, say).
+
+    Returns:
+        Per group either policy was measured in at the first mark, sorted by name: the common
+        pairs there and the mean difference at each mark (NaN where no pair has both).
+    """
+    out: dict[str, tuple[int, list[float]]] = {}
+    per_mark = [
+        (_by_pair(result, first, metric, k, None), _by_pair(result, second, metric, k, None))
+        for k in marks
+    ]
+    names = sorted({group(c) for c, _ in per_mark[0][0]} | {group(c) for c, _ in per_mark[0][1]})
+    for name in names:
+        means, pairs = [], 0
+        for i, (ours, theirs) in enumerate(per_mark):
+            common = [key for key in ours if key in theirs and group(key[0]) == name]
+            if i == 0:
+                pairs = len(common)
+            diffs = [ours[key] - theirs[key] for key in common]
+            means.append(float(np.mean(diffs)) if diffs else math.nan)
+        out[name] = (pairs, means)
+    return out

@@ -7,6 +7,7 @@ from scipy import stats
 from palpate.explore.sweeps.compare import (
     at_mark,
     compare,
+    differences_by,
     felt_within,
     presses_to_recall,
     winnable,
@@ -83,3 +84,28 @@ def test_winnable_counts_the_pairs_the_baseline_left_short_of_the_top():
     c = compare(result, "a", "b", "recall_groups", 1)
     assert c.won <= winnable(result, "a", "b", "recall_groups", 1, 1.0)
     assert winnable(result, "a", "b", "recall_groups", 0, 1.0) == 3  # +0: nothing found yet
+
+
+def test_differences_by_group_average_each_groups_common_pairs_at_each_mark():
+    values = {  # (configuration, seed): (a's AP at +0, +1), (b's)
+        ("ring-0", 0): ((0.5, 0.9), (0.1, 0.2)),
+        ("ring-1", 0): ((0.3, 0.4), (0.3, 0.8)),
+        ("single-0", 0): ((0.0, 0.2), (0.1, 0.1)),
+        ("single-0", 1): ((0.2, 0.6), (0.2, 0.0)),
+    }
+    summaries = [
+        _summary(policy, config, seed, [0.0, *ap])
+        for (config, seed), pair in values.items()
+        for policy, ap in zip("ab", pair, strict=True)
+    ]
+    summaries.append(_summary("a", "ring-9", 0, [0.0, 1.0, 1.0]))  # no partner: left out
+    result = SweepResult(None, summaries)
+    family = lambda name: name.rpartition("-")[0]  # noqa: E731
+    table = differences_by(result, "a", "b", "ap_clusters", [0, 1], family)
+    assert list(table) == ["ring", "single"]
+    assert table["ring"][0] == 2 and table["single"][0] == 2
+    np.testing.assert_allclose(table["ring"][1], [(0.4 + 0.0) / 2, (0.7 - 0.4) / 2])
+    np.testing.assert_allclose(table["single"][1], [(-0.1 + 0.0) / 2, (0.1 + 0.6) / 2])
+    assert differences_by(result, "a", "b", "ap_clusters", [9], family) == {}  # no mark 9
+    later = differences_by(result, "a", "b", "ap_clusters", [1, 9], family)
+    assert later["ring"][0] == 2 and math.isnan(later["ring"][1][1])  # measured at +1 only
