@@ -16,6 +16,7 @@ from scipy.linalg import blas, lapack
 from scipy.special import expit, log_expit
 
 from palpate.explore.errors import ConfigurationError, DataError
+from palpate.explore.method import quasi_newton
 from palpate.explore.rig import Grid
 
 __all__ = ["DEFAULT_THETA", "THETA_BOUNDS", "GPParams", "LaplaceGPC", "Posterior", "probit_average"]
@@ -25,6 +26,7 @@ log = logging.getLogger(__name__)
 _DEFAULT_CHUNK_BYTES = 32 * 2**20
 # `latent_grid`'s variance product at each precision: the array type and its BLAS trmm.
 _GRID_FLOATS = {"double": (np.float64, blas.dtrmm), "single": (np.float32, blas.strmm)}
+_GTOL = 1e-6  # the theta search's tolerance on the projected gradient, in log theta
 _KERNEL_BLOCK = 128  # rows of the training kernel exponentiated at once (`_kernel_f`)
 # The kernel's (length_mm, amplitude) to start from, and the box its fit stays in (ARCHITECTURE.md,
 # GP classifier): every default of theta (GPParams, LaplaceGPC, the CLI's --theta) reads these.
@@ -190,6 +192,9 @@ class LaplaceGPC:
         # theta and reuses its Jacobian for chord steps (on the same points or, at the same
         # theta, on the first of them).
         self._solves: list[_Solve] = []
+        # The theta search's inverse Hessian in log theta at the last fit: the next refit's
+        # search starts from it (`quasi_newton`), None before the first.
+        self._inverse_hessian: np.ndarray | None = None
 
     # ------------------------------------------------------------------ state
 
@@ -238,7 +243,7 @@ class LaplaceGPC:
             self.
         """
         X, y = _check_data(X, y)
-        self._solves = []
+        self._solves, self._inverse_hessian = [], None
         return self._refit(X, y, np.zeros(X.shape[0]))
 
     def add(self, X: np.ndarray, y: np.ndarray) -> LaplaceGPC:
@@ -304,17 +309,27 @@ class LaplaceGPC:
                 return 1e25, np.zeros(2)
             return -value, -grad
 
+        if self._inverse_hessian is not None:
+            found = quasi_newton.minimize(
+                objective, start, self._inverse_hessian, lo, hi, _GTOL, max_evaluations=10
+            )
+            if found is not None:
+                self._inverse_hessian = found.inverse_hessian
+                return (float(np.exp(found.x[0])), float(np.exp(found.x[1])))
         result = optimize.minimize(
             objective,
             start,
             jac=True,
             method="L-BFGS-B",
             bounds=list(zip(lo, hi, strict=True)),
-            options={"maxiter": 100, "gtol": 1e-6},
+            options={"maxiter": 100, "gtol": _GTOL},
         )
         if not np.all(np.isfinite(result.x)):
             log.warning("hyperparameter fit failed (%s); keeping theta", result.message)
+            self._inverse_hessian = None
             return self._theta
+        # L-BFGS-B's curvature pairs, as a matrix, start the next refit's search.
+        self._inverse_hessian = np.asarray(result.hess_inv.todense())
         return (float(np.exp(result.x[0])), float(np.exp(result.x[1])))
 
     def _log_hyperprior(self, log_theta: np.ndarray) -> tuple[float, np.ndarray]:

@@ -1,7 +1,8 @@
-"""The refit's guard: on training sets recorded from real episodes, the fitted theta is the one
-the previous refit (Newton without chord steps; R&W Algorithm 5.1 with R = W^1/2 B^-1 W^1/2
-formed and the product K R) finds, to the optimizer's own tolerance, or nearer the optimum where
-the previous one stopped short of that tolerance, and its marginal likelihood no lower.
+"""The refit's guard: on training sets recorded from real episodes, the fitted theta (from a
+cold start, and after `add` from the carried curvature) is the one the previous refit (L-BFGS-B;
+Newton without chord steps; R&W Algorithm 5.1 with R = W^1/2 B^-1 W^1/2 formed and the product
+K R) finds, to the optimizer's own tolerance, or nearer the optimum where the previous one stopped
+short of that tolerance, and its marginal likelihood no lower.
 
 The data are tests/data/gp-refits.npz (written by tests/data/gp_refits.py from the episodes of
 benchmarks/paper.py): each case is an episode's training set at one refit and the theta that
@@ -86,22 +87,37 @@ def _projected_gradient(X, y, theta):
     return float(np.max(np.abs(np.clip(x + grad, lo, hi) - x)))
 
 
-@pytest.mark.parametrize("X, y, start", _cases())
-def test_the_refit_finds_the_previous_optimum_on_recorded_episodes(X, y, start):
-    fitted = LaplaceGPC(start).fit(X, y)
-    previous = _previous_fit(X, y, start)
-    new_lml, previous_lml = _lml(X, y, fitted.theta), _lml(X, y, previous)
+def _assert_at_the_previous_optimum(X, y, theta, previous):
+    """``theta`` is the previous refit's optimum ``previous``, or nearer the true one."""
+    new_lml, previous_lml = _lml(X, y, theta), _lml(X, y, previous)
     assert new_lml >= previous_lml - 1e-9 * abs(previous_lml)
     # The optimizer stops once the projected gradient in log theta is below GTOL: a point that
     # close to the previous one is the same optimum as far as L-BFGS-B can tell. Where the
     # previous refit stopped short of GTOL (its line search lost in the previous Newton's 1e-10
     # noise in the marginal likelihood: 3 of the 10 cases, projected gradient 5e-6 to 1e-4), the
     # refit must land nearer the optimum instead: a higher marginal likelihood, a smaller gradient.
-    close = np.max(np.abs(np.log(fitted.theta) - np.log(previous))) <= GTOL
+    close = np.max(np.abs(np.log(theta) - np.log(previous))) <= GTOL
     assert close or (
         new_lml > previous_lml
-        and _projected_gradient(X, y, fitted.theta) < _projected_gradient(X, y, previous)
+        and _projected_gradient(X, y, theta) < _projected_gradient(X, y, previous)
     )
+
+
+@pytest.mark.parametrize("X, y, start", _cases())
+def test_the_refit_finds_the_previous_optimum_on_recorded_episodes(X, y, start):
+    fitted = LaplaceGPC(start).fit(X, y)
+    _assert_at_the_previous_optimum(X, y, fitted.theta, _previous_fit(X, y, start))
+
+
+@pytest.mark.parametrize("X, y, start", _cases())
+def test_a_refit_from_the_carried_curvature_finds_the_previous_optimum(X, y, start):
+    """After `add` the search starts from the last fit's curvature (`quasi_newton`), not from
+    L-BFGS-B's identity: it must land where L-BFGS-B from the same theta lands, or nearer."""
+    gp = LaplaceGPC(start).fit(X[:-1], y[:-1])
+    before = gp.theta
+    assert gp._inverse_hessian is not None
+    gp.add(X[-1:], y[-1:])
+    _assert_at_the_previous_optimum(X, y, gp.theta, _previous_fit(X, y, before))
 
 
 @pytest.mark.parametrize("X, y, start", _cases())
