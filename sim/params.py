@@ -235,35 +235,40 @@ def _check_float(name: str, value: object, signed: bool = False) -> None:
         raise ConfigurationError(f"{name} must be {kind} number, got {value!r}", key=name)
 
 
-# Each calibration's footprint, measured by benchmarks/footprint.py (results/footprint.json;
-# with --foam reference, results/footprint_reference.json): presses felt a lone bead (of 288 per
-# offset: 96 noise seeds x 3 directions; 32 seeds left P(felt) at 6 mm, where a press between four
-# holes sits, 0.05 low) at offsets 0, 0.5, ..., 10 mm from the press axis, by press depth (mm).
+# Each calibration's footprint, measured by benchmarks/footprint.py: presses felt a lone bead at
+# offsets 0, 0.5, ..., 10 mm from the press axis, by press depth (mm), as (presses an offset,
+# felt counts). The 12 mm press, which the rig uses, was measured around nine holes in eight
+# directions (`--holes ... --around`: results/footprint_around.json and
+# footprint_around_reference.json, the nine holes' counts summed; 96 noise seeds x 8 directions x
+# 9 holes): the one-hole curve of 288 presses (which are among these) sat near the top of its
+# interval at 6 mm, where a press between four holes sits, 0.83 against 0.81. The other depths are
+# one hole's, three directions (results/footprint.json, footprint_reference.json: 96 seeds x 3).
 # Paper: below 11 mm the sensor barely feels a bead; its 12 mm press feels one out to about
-# 5.2 mm for sure and 6.9 mm half the time.
-_FOOTPRINT_PRESSES = 288
+# 5.2 mm for sure (P >= 0.95) and 6.8 mm half the time.
 _FOOTPRINT_STEP_MM = 0.5
+_ONE_HOLE, _AROUND = 288, 6912
 # fmt: off
-_FOOTPRINT_FELT: dict[str, dict[float, tuple[int, ...]]] = {
+_FOOTPRINT_FELT: dict[str, dict[float, tuple[int, tuple[int, ...]]]] = {
     "paper": {
-        8.0: (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0),
-        10.0: (13, 9, 8, 5, 1, 3, 3, 1, 0, 0, 1, 1, 0, 1, 1, 0, 0, 0, 1, 0, 0),
-        11.0: (233, 235, 244, 226, 216, 199, 165, 124, 114, 67, 40, 28, 8, 6, 2, 0, 0, 0, 1, 0, 0),
-        12.0: (288, 288, 288, 287, 288, 288, 288, 288, 286, 282, 281, 260, 239, 180, 133, 57, 30, 7,
-            4, 0, 0),
-        12.5: (288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 285, 278, 255, 210, 142,
-            50, 28, 5, 3),
+        8.0: (_ONE_HOLE, (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0)),
+        10.0: (_ONE_HOLE, (13, 9, 8, 5, 1, 3, 3, 1, 0, 0, 1, 1, 0, 1, 1, 0, 0, 0, 1, 0, 0)),
+        11.0: (_ONE_HOLE, (233, 235, 244, 226, 216, 199, 165, 124, 114, 67, 40, 28, 8, 6, 2, 0, 0,
+            0, 1, 0, 0)),
+        12.0: (_AROUND, (6912, 6912, 6912, 6911, 6911, 6909, 6910, 6901, 6885, 6820, 6681, 6376,
+            5579, 4396, 2904, 1524, 587, 186, 59, 15, 5)),
+        12.5: (_ONE_HOLE, (288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 285, 278,
+            255, 210, 142, 50, 28, 5, 3)),
     },
     # Wider: its 12 mm press is sure out to 7.2 mm and feels a bead half the time at 8.2 mm.
     "reference": {
-        8.0: (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
-        10.0: (97, 87, 72, 71, 41, 40, 18, 7, 4, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
-        11.0: (288, 288, 288, 287, 288, 288, 287, 285, 282, 272, 227, 185, 110, 40, 18, 0, 0, 0, 0,
-            0, 0),
-        12.0: (288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 285, 258, 195,
-            70, 18, 0, 0),
-        12.5: (288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 287,
-            265, 188, 77, 15),
+        8.0: (_ONE_HOLE, (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)),
+        10.0: (_ONE_HOLE, (97, 87, 72, 71, 41, 40, 18, 7, 4, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)),
+        11.0: (_ONE_HOLE, (288, 288, 288, 287, 288, 288, 287, 285, 282, 272, 227, 185, 110, 40, 18,
+            0, 0, 0, 0, 0, 0)),
+        12.0: (_AROUND, (6912, 6912, 6912, 6912, 6912, 6912, 6912, 6912, 6912, 6912, 6912, 6912,
+            6912, 6901, 6826, 6290, 4644, 2075, 468, 35, 3)),
+        12.5: (_ONE_HOLE, (288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288, 288,
+            288, 288, 287, 265, 188, 77, 15)),
     },
 }
 # fmt: on
@@ -291,15 +296,16 @@ def measured_footprint(
             lists the depths there are).
     """
     depths = footprint_depths_mm(calibration_name)
-    felt = _FOOTPRINT_FELT.get(calibration_name, {}).get(float(press_depth_mm))
-    if felt is None:
+    measured = _FOOTPRINT_FELT.get(calibration_name, {}).get(float(press_depth_mm))
+    if measured is None:
         raise ConfigurationError(
             f"no footprint of the {calibration_name} calibration measured at a "
             f"{press_depth_mm:g} mm press; measured at "
             f"{', '.join(f'{d:g}' for d in depths) or 'no depth'} mm (benchmarks/footprint.py)"
         )
+    presses, felt = measured
     offsets = [k * _FOOTPRINT_STEP_MM for k in range(len(felt))]
-    return Footprint.from_counts(offsets, felt, [_FOOTPRINT_PRESSES] * len(felt), press_depth_mm)
+    return Footprint.from_counts(offsets, felt, [presses] * len(felt), press_depth_mm)
 
 
 # The depth pass's choices render the same relief to within hundredths of a mm: a curve

@@ -266,6 +266,14 @@ METHODS: dict[str, Method] = {
         _paced(map_in_slack=True),
         fixed=True,
     ),
+    "search-footprint-late": Method(
+        "search-footprint-paced whose mapping takes the pace's slack after +32 only (from the "
+        "41st press): -paced until then, press for press; then a found group's open boundary "
+        "is mapped while the search keeps the pace (measured on tuning plates, after the "
+        "eighth set: at +64 the raster's AP was ahead on the shapes larger than a hole)",
+        _paced(map_in_slack=True, map_in_slack_from=40),
+        fixed=True,
+    ),
     "search-footprint-sites": Method(
         "search-footprint-paced whose mapping also presses beside a found group until the "
         "classifier's p is below 0.5 at each neighbouring hole no press felt (the map drawn on "

@@ -33,13 +33,35 @@ log = logging.getLogger(__name__)
 
 # The footprint a policy falls back on when the rig reports none (`Rig.footprint` is None: a
 # live rig that `rig calibrate` has not measured, a rig of one's own): the testbed's `paper`
-# calibration at its 12 mm press (benchmarks/footprint.py, 288 presses an offset, 0-10 mm in
-# 0.5 mm steps). The method may not import the testbed; a test keeps this equal to
-# `palpate.sim.params.measured_footprint(12.0)`.
+# calibration at its 12 mm press (benchmarks/footprint.py --around, nine holes x eight directions
+# x 96 seeds: 6,912 presses an offset, 0-10 mm in 0.5 mm steps). The method may not import the
+# testbed; a test keeps this equal to `palpate.sim.params.measured_footprint(12.0)`.
 DEFAULT_FOOTPRINT = Footprint.from_counts(
     [0.5 * k for k in range(21)],
-    (288, 288, 288, 287, 288, 288, 288, 288, 286, 282, 281, 260, 239, 180, 133, 57, 30, 7, 4, 0, 0),
-    [288] * 21,
+    (
+        6912,
+        6912,
+        6912,
+        6911,
+        6911,
+        6909,
+        6910,
+        6901,
+        6885,
+        6820,
+        6681,
+        6376,
+        5579,
+        4396,
+        2904,
+        1524,
+        587,
+        186,
+        59,
+        15,
+        5,
+    ),
+    [6912] * 21,
     12.0,
 )
 
@@ -62,7 +84,11 @@ def search_gain(
 
 
 def boundary_gain(
-    felt: np.ndarray, frontier: np.ndarray, p: np.ndarray, miss: np.ndarray, residual: float
+    felt: np.ndarray,
+    frontier: np.ndarray,
+    p: np.ndarray,
+    miss: np.ndarray,
+    residual: float | np.ndarray,
 ) -> np.ndarray:
     """``(m,)`` expected boundary sites each option's press resolves, through the footprint.
 
@@ -75,7 +101,8 @@ def boundary_gain(
         frontier: ``(k,)`` a found group's open boundary sites.
         p: ``(k,)`` P(object at s).
         miss: ``(k,)`` P(every press that felt nothing missed an object at s).
-        residual: Miss chance at which a boundary site counts as resolved.
+        residual: Miss chance at which a boundary site counts as resolved: one for all, or
+            ``(k,)`` per site.
     """
     columns = np.flatnonzero(frontier)
     if columns.size == 0:
@@ -83,7 +110,8 @@ def boundary_gain(
     f = felt[:, columns]
     q = np.clip(p[columns], 0.0, 1.0)
     nothing = np.exp(np.log1p(-np.clip(f * q[None, :], 0.0, 1.0 - 1e-12)).sum(axis=1))
-    resolved = (f > 0) & (miss[columns][None, :] * (1.0 - f) <= residual)
+    target = np.broadcast_to(np.asarray(residual, dtype=float), miss.shape)[columns]
+    resolved = (f > 0) & (miss[columns][None, :] * (1.0 - f) <= target[None, :])
     return nothing * resolved.sum(axis=1) + f @ q
 
 
@@ -128,6 +156,9 @@ class FootprintSearchPolicy(SearchMapPolicy):
             whatever a fresh tile would gain (False: the two gains compete, and a fresh
             tile's, about the footprint's holes a press times the far-field chance, mostly
             outbids the mapping during the cover).
+        map_in_slack_from: With ``map_in_slack``, take the slack for the mapping only once
+            this many presses are made (the prior's included); before that the two gains
+            compete as without it. 0: from the first press.
         site_stop: Also keep a hole next to a found group open while the classifier's p there
             is at least 0.5 and its miss chance above ``residual``: what the map drawn on the
             holes (`SiteMap`) calls present though no press felt it. Mapping then goes on until
@@ -143,6 +174,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
     cover_pace: float = 0.0
     cover_slack: float = 0.0
     map_in_slack: bool = False
+    map_in_slack_from: int = 0
     site_stop: bool = False
     name: str = "search-footprint"
     _episode_footprint: Footprint | None = field(default=None, init=False, repr=False)
@@ -161,6 +193,11 @@ class FootprintSearchPolicy(SearchMapPolicy):
             raise ConfigurationError(f"cover pace must lie in [0, 1], got {self.cover_pace}")
         if not (math.isfinite(self.cover_slack) and self.cover_slack >= 0):
             raise ConfigurationError(f"cover slack must be >= 0 presses, got {self.cover_slack}")
+        start = self.map_in_slack_from
+        if isinstance(start, bool) or not isinstance(start, int) or start < 0:
+            raise ConfigurationError(
+                f"map_in_slack_from must be a whole number of presses >= 0, got {start!r}"
+            )
 
     def reset(self, workspace: Workspace, n_prior: int, rng: np.random.Generator) -> None:
         """Start a new episode (the footprint is taken at the first press)."""
@@ -239,7 +276,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
             if np.any(paced > 0):  # the raster's guarantee: a tile now, the best one
                 return self._per_second(state, plan, paced)
         terms = self._mapping(coverage, felt, p, joined)
-        if self.map_in_slack and terms:
+        if self.map_in_slack and terms and state.presses.shape[0] >= self.map_in_slack_from:
             mapping = sum(terms[1:], terms[0]) * fresh
             if np.any(mapping > 0):  # the pace's slack goes to the mapping
                 return self._per_second(state, plan, mapping)
@@ -254,12 +291,16 @@ class FootprintSearchPolicy(SearchMapPolicy):
         terms = []
         if self.map_weight > 0:
             frontier = self._boundary(coverage)
+            residual: float | np.ndarray = self.boundary_residual
             if self.site_stop:
+                # A hole the map draws as present is resolved at the search's residual: the
+                # boundary's would count it resolved already, and nothing would press it.
                 drawn = coverage.near_found() & ~coverage.found & (p >= 0.5)
-                frontier |= drawn & (coverage.miss > self.residual)
+                drawn &= ~frontier & (coverage.miss > self.residual)
+                residual = np.where(drawn, self.residual, self.boundary_residual)
+                frontier = frontier | drawn
             terms.append(
-                self.map_weight
-                * boundary_gain(felt, frontier, p, coverage.miss, self.boundary_residual)
+                self.map_weight * boundary_gain(felt, frontier, p, coverage.miss, residual)
             )
         if self.inside_weight > 0 and coverage.found.any():
             unfelt = ~coverage.found & ~coverage.cleared
@@ -295,6 +336,7 @@ class FootprintSearchPolicy(SearchMapPolicy):
             ),
             **({"site_stop": True} if self.site_stop else {}),
             **({"map_in_slack": True} if self.map_in_slack else {}),
+            **({"map_in_slack_from": self.map_in_slack_from} if self.map_in_slack_from else {}),
             **self._footprint_description(),
         }
 

@@ -26,6 +26,7 @@ __all__ = ["SearchMapPolicy", "press_options"]
 _SAME_PRESS_MM = 0.5
 # How far a confirming or disputing press moves off a point already pressed, mm.
 _NUDGE_MM = 1.5
+_TIE = 1e-9  # scores this close, relative to the best, are a tie (`_best_first`)
 
 
 def press_options(sites: np.ndarray, pitch_mm: float) -> np.ndarray:
@@ -40,6 +41,25 @@ def press_options(sites: np.ndarray, pitch_mm: float) -> np.ndarray:
     points = np.vstack([sites, 0.5 * (sites[i] + sites[j])])
     points = np.unique(np.round(points, 6), axis=0)
     return points[np.lexsort((points[:, 0], points[:, 1]))]
+
+
+def _best_first(score: np.ndarray, tiebreak: np.ndarray, k: int) -> list[int]:
+    """The indices of the ``k`` best scores, best first; near-equal scores go by ``tiebreak``.
+
+    Scores within ``_TIE`` (relative to the best) of the best one left count as equal: equal
+    gains reach the options by sums over different sites in different orders, so they differ
+    in their last bits, and the tie-break (the cover's tiles first, then a seeded order) must
+    decide between them, not the rounding.
+    """
+    left = np.ones(score.size, dtype=bool)
+    order: list[int] = []
+    for _ in range(min(k, score.size)):
+        best = float(np.max(score[left]))
+        tied = np.flatnonzero(left & (score >= best - _TIE * abs(best)))
+        pick = int(tied[np.argmin(tiebreak[tied])])
+        order.append(pick)
+        left[pick] = False
+    return order
 
 
 def _lattice_sites(lo: np.ndarray, hi: np.ndarray, pitch_mm: float) -> np.ndarray:
@@ -161,7 +181,7 @@ class SearchMapPolicy:
         eligible = np.flatnonzero(score > 0)
         if eligible.size == 0:
             return self._straddle(state, k)
-        order = np.lexsort((plan.tiebreak[eligible], -score[eligible]))[:k]
+        order = _best_first(score[eligible], plan.tiebreak[eligible], k)
         return [(float(x), float(y)) for x, y in plan.options[eligible[order]]]
 
     # ------------------------------------------------------------------ the parts

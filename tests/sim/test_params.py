@@ -18,11 +18,25 @@ MEASURED = [("paper", d) for d in FOOTPRINT_DEPTHS_MM]
 MEASURED += [("reference", d) for d in footprint_depths_mm("reference")]
 
 
+def _benchmarks_footprint(calibration, depth):
+    """The curve benchmarks/footprint.py measured: at 12 mm around nine holes (summed), else
+    at one hole."""
+    suffix = "" if calibration == "paper" else f"_{calibration}"
+    if depth == 12.0:
+        around = json.loads((RESULTS / f"footprint_around{suffix}.json").read_text())
+        holes = list(around["holes"].values())
+        felt = [sum(h["felt"][i] for h in holes) for i in range(len(holes[0]["felt"]))]
+        presses = [sum(h["presses"][i] for h in holes) for i in range(len(felt))]
+        measured = Footprint.from_counts(holes[0]["offsets_mm"], felt, presses, depth)
+        return {"felt": felt, "presses": presses, "offsets_mm": holes[0]["offsets_mm"],
+                "lower": list(measured.lower)}  # fmt: skip
+    results = json.loads((RESULTS / f"footprint{suffix}.json").read_text())
+    return results["depths"][f"{depth:g}"]["lone"]["footprint"]
+
+
 @pytest.mark.parametrize("calibration, depth", MEASURED)
 def test_the_measured_footprint_is_the_benchmarks(calibration, depth):
-    name = "footprint.json" if calibration == "paper" else f"footprint_{calibration}.json"
-    results = json.loads((RESULTS / name).read_text())
-    measured = results["depths"][f"{depth:g}"]["lone"]["footprint"]
+    measured = _benchmarks_footprint(calibration, depth)
     kept = measured_footprint(depth, calibration)
     assert list(kept.felt) == measured["felt"] and list(kept.presses) == measured["presses"]
     assert list(kept.offsets_mm) == measured["offsets_mm"]
@@ -33,7 +47,7 @@ def test_the_default_press_feels_a_bead_out_to_about_five_mm():
     footprint = measured_footprint()
     assert footprint.press_depth_mm == 12.0
     assert 4.5 < footprint.clear_radius_mm(0.05) < footprint.radius_at(0.5) < 8.0
-    assert footprint.probability(9.5) == 0.0  # 4 of 288 presses at 9 mm, none beyond
+    assert 0.0 < footprint.probability(10.0) < 0.001  # 5 of 6,912 presses at 10 mm
     with pytest.raises(ConfigurationError, match=r"measured at 8, 10, 11, 12, 12\.5 mm"):
         measured_footprint(9.0)
 

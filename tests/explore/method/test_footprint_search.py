@@ -125,6 +125,11 @@ def test_boundary_gain_matches_its_two_outcomes_written_out():
     np.testing.assert_allclose(boundary_gain(felt, frontier, p, miss, residual), expected)
     # option 0 resolves site 0 (0.1) and site 1 (0.4 * 0.5 = 0.2); option 1 only site 2
     assert boundary_gain(felt, ~frontier, p, miss, residual).tolist() == [0.0, 0.0]
+    # a residual per site: site 1 resolved at 0.1 only, which option 0's 0.2 does not reach
+    per_site = np.array([0.25, 0.1, 0.25])
+    counted = boundary_gain(felt, frontier, p, miss, per_site) - felt @ p
+    nothing = np.prod(1 - p[None, :] * felt, axis=1)
+    np.testing.assert_allclose(counted, nothing * np.array([1, 1]))
 
 
 def test_named_methods_carry_their_settings():
@@ -162,13 +167,14 @@ def test_cover_first_presses_every_tile_before_a_second_look():
 # ------------------------------------------------------------- the footprint travels with the rig
 
 # search-footprint's first 24 presses on `lone_heavy_set(7, 1, 4)["clusters-0"]`, rig seed 0,
-# policy seed 0, recorded when the footprint was measured again (288 presses an offset); the
-# rig's curve and the method's copy, `DEFAULT_FOOTPRINT`, give the same presses.
+# policy seed 0, recorded when the footprint was measured around nine holes (6,912 presses an
+# offset) and near-equal gains became ties (`search._best_first`); the rig's curve and the
+# method's copy, `DEFAULT_FOOTPRINT`, give the same presses.
 PAPER_PRESSES = [
-    (14.0, 62.2), (167.0, 79.2), (286.0, 11.2), (99.0, 11.2), (201.0, 11.2), (260.5, 79.2),
-    (90.5, 79.2), (150.0, 28.2), (218.0, 45.2), (99.0, 62.2), (116.0, 11.2), (116.0, 79.2),
-    (116.0, 19.7), (158.5, 79.2), (150.0, 45.2), (133.0, 36.7), (124.5, 36.7), (141.5, 53.7),
-    (14.0, 11.2), (150.0, 23.95), (141.5, 23.95), (162.75, 36.7), (171.25, 36.7), (167.0, 49.45),
+    (167.0, 28.2), (184.0, 28.2), (31.0, 28.2), (286.0, 79.2), (99.0, 79.2), (260.5, 11.2),
+    (99.0, 11.2), (141.5, 79.2), (209.5, 79.2), (213.75, 83.45), (116.0, 45.2), (116.0, 11.2),
+    (116.0, 19.7), (184.0, 32.45), (158.5, 79.2), (201.0, 28.2), (175.5, 45.2), (184.0, 11.2),
+    (14.0, 79.2), (243.5, 11.2), (167.0, 11.2), (154.25, 19.7), (145.75, 19.7), (150.0, 6.95),
 ]  # fmt: skip
 
 
@@ -260,7 +266,8 @@ def test_mapping_in_the_slack_maps_a_found_group_at_once_and_keeps_the_pace():
         felt = [i for i, s in enumerate(result.steps) if s.observations.felt]
         runs[in_slack] = at_tile, felt[0]
     competing, first = runs[False]
-    assert competing[:8].all()  # a fresh tile outbids the mapping until the cover is done
+    # a fresh tile outbids the mapping during most of the cover: right after the detection too
+    assert competing[first + 1 : first + 5].all() and competing[:8].sum() >= 7
     in_slack, first = runs[True]
     assert not in_slack[first + 1]  # the press after the first detection maps
     pressed = np.cumsum(in_slack)
@@ -275,6 +282,30 @@ def test_mapping_in_the_slack_maps_a_found_group_at_once_and_keeps_the_pace():
     np.testing.assert_array_equal(*bare)  # nothing found, nothing to map: the same presses
     assert FootprintSearchPolicy(map_in_slack=True).describe()["map_in_slack"] is True
     assert "map_in_slack" not in FootprintSearchPolicy().describe()  # old runs still resume
+
+
+def test_mapping_in_the_slack_from_a_press_on_presses_as_competing_until_then():
+    beads = [hole(1, 2), hole(1, 3)]
+    paced = dict(cover_first=True, cover_pace=0.875, cover_slack=2.0, confirm=False)
+    runs = {}
+    for start in (None, 6):
+        policy = FootprintSearchPolicy(
+            map_in_slack=start is not None, map_in_slack_from=start or 0, **paced
+        )
+        result = _run(PlateRig(beads), policy, Budget(4, 8, 0))
+        tiles = policy._plan.options[policy._plan.tiles]
+        presses = _presses(result)
+        at_tile = np.array([np.min(np.hypot(*(tiles - p).T)) < 0.5 for p in presses])
+        runs[start] = presses, at_tile
+    (competing, _), (late, late_at_tile) = runs[None], runs[6]
+    np.testing.assert_array_equal(late[:6], competing[:6])  # the same presses until press 6
+    assert competing[6].tolist() != late[6].tolist() and not late_at_tile[6]  # then it maps
+    assert FootprintSearchPolicy(map_in_slack_from=40).describe()["map_in_slack_from"] == 40
+    assert "map_in_slack_from" not in FootprintSearchPolicy().describe()
+    with pytest.raises(ConfigurationError, match="map_in_slack_from"):
+        FootprintSearchPolicy(map_in_slack_from=-1)
+    late_method = PolicySpec("search-footprint-late").build().describe()
+    assert late_method["map_in_slack"] is True and late_method["map_in_slack_from"] == 40
 
 
 def _classifier_after(result, settings):
