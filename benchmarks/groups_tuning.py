@@ -44,6 +44,7 @@ from palpate.sim.families import (
     FIFTH_HELDOUT_SEED,
     FOURTH_HELDOUT_SEED,
     NEW_HELDOUT_SEED,
+    NINTH_HELDOUT_SEED,
     SEVENTH_HELDOUT_SEED,
     SIXTH_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
@@ -63,6 +64,7 @@ HELD_OUT = (
     SIXTH_HELDOUT_SEED,
     SEVENTH_HELDOUT_SEED,
     EIGHTH_HELDOUT_SEED,
+    NINTH_HELDOUT_SEED,
 )
 MARKS = (8, 16, 32, 64)
 BUDGET = Budget(8, 16, 80)  # the third held-out set's

@@ -65,6 +65,7 @@ from palpate.sim.families import (
     FIFTH_HELDOUT_SEED,
     FOURTH_HELDOUT_SEED,
     NEW_HELDOUT_SEED,
+    NINTH_HELDOUT_SEED,
     SEVENTH_HELDOUT_SEED,
     SIXTH_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
@@ -74,6 +75,7 @@ from palpate.sim.families import (
     generate_family,
     lone_heavy_set,
     new_heldout_set,
+    ninth_heldout_set,
     seventh_heldout_set,
     sixth_heldout_set,
     third_heldout_set,
@@ -116,6 +118,26 @@ class HeldoutSet(NamedTuple):
     script: str
 
 
+def _numbered(
+    name: str,
+    seed: int,
+    draw: Callable[[int, int], dict[str, BeadConfiguration]],
+    label: str,
+    methods: tuple[str, ...],
+) -> HeldoutSet:
+    """A numbered set (``--set NAME``): its results, runs and block are named after it."""
+    return HeldoutSet(
+        name,
+        seed,
+        draw,
+        label,
+        methods,
+        ROOT / "benchmarks" / "results" / f"heldout-{name}.json",
+        ROOT / "runs" / f"heldout-{name}",
+        f"benchmarks/heldout.py --set {name}",
+    )
+
+
 SETS = {
     "new": HeldoutSet(
         "new",
@@ -127,68 +149,58 @@ SETS = {
         ROOT / "runs" / "heldout",
         "benchmarks/heldout.py",
     ),
-    "third": HeldoutSet(
+    "third": _numbered(
         "third",
         THIRD_HELDOUT_SEED,
         third_heldout_set,
         "The third held-out set (`third_heldout_set()`, more single and sparse plates",
         ("proposed", "random", "raster", "search-map"),
-        ROOT / "benchmarks" / "results" / "heldout-third.json",
-        ROOT / "runs" / "heldout-third",
-        "benchmarks/heldout.py --set third",
     ),
-    "fourth": HeldoutSet(
+    "fourth": _numbered(
         "fourth",
         FOURTH_HELDOUT_SEED,
         fourth_heldout_set,
         "The fourth held-out set (`fourth_heldout_set()`, the third set's make-up",
         ("proposed", "random", "raster", "search-footprint"),
-        ROOT / "benchmarks" / "results" / "heldout-fourth.json",
-        ROOT / "runs" / "heldout-fourth",
-        "benchmarks/heldout.py --set fourth",
     ),
-    "fifth": HeldoutSet(
+    "fifth": _numbered(
         "fifth",
         FIFTH_HELDOUT_SEED,
         fifth_heldout_set,
         "The fifth held-out set (`fifth_heldout_set()`, three times the fourth set's plates",
         ("proposed", "random", "raster"),
-        ROOT / "benchmarks" / "results" / "heldout-fifth.json",
-        ROOT / "runs" / "heldout-fifth",
-        "benchmarks/heldout.py --set fifth",
     ),
-    "sixth": HeldoutSet(
+    "sixth": _numbered(
         "sixth",
         SIXTH_HELDOUT_SEED,
         sixth_heldout_set,
         "The sixth held-out set (`sixth_heldout_set()`, the fifth set's make-up, after the "
         "footprint was measured again",
         ("proposed", "random", "raster"),
-        ROOT / "benchmarks" / "results" / "heldout-sixth.json",
-        ROOT / "runs" / "heldout-sixth",
-        "benchmarks/heldout.py --set sixth",
     ),
-    "seventh": HeldoutSet(
+    "seventh": _numbered(
         "seventh",
         SEVENTH_HELDOUT_SEED,
         seventh_heldout_set,
         "The seventh held-out set (`seventh_heldout_set()`, the fifth set's make-up, after "
         "`search-footprint-mapped` was added",
         ("proposed", "random", "raster", "search-footprint-paced"),
-        ROOT / "benchmarks" / "results" / "heldout-seventh.json",
-        ROOT / "runs" / "heldout-seventh",
-        "benchmarks/heldout.py --set seventh",
     ),
-    "eighth": HeldoutSet(
+    "eighth": _numbered(
         "eighth",
         EIGHTH_HELDOUT_SEED,
         eighth_heldout_set,
         "The eighth held-out set (`eighth_heldout_set()`, the fifth set's make-up, no method "
         "changed since the seventh",
         ("proposed", "random", "raster", "search-footprint-paced"),
-        ROOT / "benchmarks" / "results" / "heldout-eighth.json",
-        ROOT / "runs" / "heldout-eighth",
-        "benchmarks/heldout.py --set eighth",
+    ),
+    "ninth": _numbered(
+        "ninth",
+        NINTH_HELDOUT_SEED,
+        ninth_heldout_set,
+        "The ninth held-out set (`ninth_heldout_set()`, the fifth set's make-up, after the "
+        "footprint was measured around nine holes and `search-footprint-late` was added",
+        ("proposed", "random", "raster", "search-footprint-paced", "search-footprint-late"),
     ),
     # The third set's make-up drawn from the development seed: a tuning plate set that runs
     # this script end to end (the held-out seeds' plates stay unseen).

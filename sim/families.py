@@ -22,6 +22,7 @@ __all__ = [
     "FOURTH_HELDOUT_SEED",
     "HELDOUT_SEED",
     "NEW_HELDOUT_SEED",
+    "NINTH_HELDOUT_SEED",
     "SEVENTH_HELDOUT_SEED",
     "SIXTH_HELDOUT_SEED",
     "THIRD_HELDOUT_SEED",
@@ -32,6 +33,7 @@ __all__ = [
     "generate_family",
     "lone_heavy_set",
     "new_heldout_set",
+    "ninth_heldout_set",
     "seventh_heldout_set",
     "sixth_heldout_set",
     "third_heldout_set",
@@ -69,6 +71,11 @@ SEVENTH_HELDOUT_SEED = 17_320
 # it was drawn, with no method changed since the seventh: the fifth set's make-up
 # (`eighth_heldout_set`), a fourth set to pool with the other three.
 EIGHTH_HELDOUT_SEED = 22_360
+# The seed of the ninth held-out set (issue 19's eighth fresh round), chosen before any plate of it
+# was drawn, after the footprint was measured around nine holes (which moved every footprint
+# policy's presses) and `search-footprint-late` was added: the fifth set's make-up
+# (`ninth_heldout_set`). The code changed, so it does not pool with the sets before it.
+NINTH_HELDOUT_SEED = 24_494
 
 # 5 x 5 capitals, drawn top row first; "#" is a bead.
 _FONT = {
@@ -358,6 +365,13 @@ def eighth_heldout_set(
 ) -> dict[str, BeadConfiguration]:
     """The eighth held-out set: `lone_heavy_set` under `EIGHTH_HELDOUT_SEED` (fifth's make-up)."""
     return lone_heavy_set(EIGHTH_HELDOUT_SEED, per_family, lone_per_family)
+
+
+def ninth_heldout_set(
+    per_family: int = 3, lone_per_family: int = 12
+) -> dict[str, BeadConfiguration]:
+    """The ninth held-out set: `lone_heavy_set` under `NINTH_HELDOUT_SEED` (fifth's make-up)."""
+    return lone_heavy_set(NINTH_HELDOUT_SEED, per_family, lone_per_family)
 
 
 def lone_heavy_set(

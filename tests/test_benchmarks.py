@@ -535,6 +535,11 @@ def test_heldout_fourth_set_and_the_reference_calibration_have_their_own_runs_an
     assert eighth.seed not in {s.seed for name, s in heldout.SETS.items() if name != "eighth"}
     assert list(eighth.draw(3, 12)) == list(fifth.draw(3, 12))
     assert eighth.out.name == "heldout-eighth" and "search-footprint-paced" in eighth.methods
+    ninth = heldout.SETS["ninth"]
+    assert ninth.seed not in {s.seed for name, s in heldout.SETS.items() if name != "ninth"}
+    assert list(ninth.draw(3, 12)) == list(fifth.draw(3, 12))
+    assert ninth.script == "benchmarks/heldout.py --set ninth"
+    assert ninth.results.name == "heldout-ninth.json" and ninth.out.name == "heldout-ninth"
     again = heldout.as_rerun(fifth, "footprint96", heldout.RERUNS["footprint96"])
     assert again.script == "benchmarks/heldout.py --set fifth --rerun footprint96"
     assert again.results.name == "heldout-fifth-footprint96.json" and again.out != fifth.out
@@ -563,7 +568,7 @@ def test_groups_tuning_draws_tuning_plates_and_refuses_held_out_seeds(monkeypatc
     families = [tuning.family(name) for name in plates]
     assert len(plates) == 16 and families.count("sparse") == families.count("single") == 4
     assert "empty" not in families
-    for seed in (14142, 61803, 57721, 27182):
+    for seed in (14142, 61803, 57721, 27182, 22360, 24494):
         with pytest.raises(SystemExit, match="held-out"):
             tuning.plates(seed)
 

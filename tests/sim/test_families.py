@@ -5,6 +5,7 @@ from scipy import ndimage
 from palpate.explore import ConfigurationError
 from palpate.sim.families import (
     EIGHTH_HELDOUT_SEED,
+    NINTH_HELDOUT_SEED,
     FAMILIES,
     FIFTH_HELDOUT_SEED,
     FIRST_FAMILIES,
@@ -15,6 +16,7 @@ from palpate.sim.families import (
     SIXTH_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
     eighth_heldout_set,
+    ninth_heldout_set,
     family_set,
     fifth_heldout_set,
     fourth_heldout_set,
@@ -179,3 +181,12 @@ def test_the_eighth_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
     eighth, seventh = eighth_heldout_set(), seventh_heldout_set()
     assert list(eighth) == list(seventh)  # the same families and counts, in the same order
     assert all(eighth[name] != seventh[name] for name in seventh if not name.startswith("empty"))
+
+
+def test_the_ninth_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
+    seen = (HELDOUT_SEED, NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, FOURTH_HELDOUT_SEED)
+    seen += (FIFTH_HELDOUT_SEED, SIXTH_HELDOUT_SEED, SEVENTH_HELDOUT_SEED, EIGHTH_HELDOUT_SEED)
+    assert NINTH_HELDOUT_SEED not in seen + (1, 2, 7, 1729)
+    ninth, eighth = ninth_heldout_set(), eighth_heldout_set()
+    assert list(ninth) == list(eighth)  # the same families and counts, in the same order
+    assert all(ninth[name] != eighth[name] for name in eighth if not name.startswith("empty"))
