@@ -203,7 +203,9 @@ def test_unseen_is_what_the_presses_footprints_left_unlooked_at(monkeypatch):
     footprint = env.unwrapped.episode.footprint
     pressed = centres[[61 * 9 + 30, 61 * 9 + 30, 100]]
     np.testing.assert_allclose(unseen, miss_probability(footprint, pressed, centres), rtol=1e-6)
-    assert unseen[61 * 9 + 30] == pytest.approx(0.01**2, rel=1e-5)  # twice under the press
+    # twice under the press (P capped at 0.99), and once in the curve's tail, 10 mm or more off
+    tail = 1.0 - footprint.probability(np.hypot(*(centres[100] - centres[61 * 9 + 30])))
+    assert unseen[61 * 9 + 30] == pytest.approx(0.01**2 * tail, rel=1e-5)
     far = np.hypot(*(centres - centres[100]).T) > 20.0
     far &= np.hypot(*(centres - centres[61 * 9 + 30]).T) > 20.0
     np.testing.assert_array_equal(unseen[far], 1.0)  # beyond the footprint's reach
@@ -408,8 +410,8 @@ def test_policies_bounds_table_has_a_row_per_family_and_policy(tmp_path, monkeyp
         "| random",
     ]
     bundled = rows[1].split(" | ")
-    # bound at +8: the benchmark's 8 prior presses and 8 more, x 3.30 holes / 340
-    assert bundled[2] == f"{16 * 3.3023874787485124 / 340:.2f}"
+    # bound at +8: the benchmark's 8 prior presses and 8 more, x 3.21 holes / 340
+    assert bundled[2] == f"{16 * 3.214337687243833 / 340:.2f}"
     assert all(cell.count("/") == 3 for cell in rows[4].split(" | ")[1:])  # "n (a/b) / n (a/b)"
 
 
@@ -763,7 +765,7 @@ def test_lone_coverage_reads_each_lone_episodes_presses_and_beads(monkeypatch, t
     assert check[1] == "|---|---|---|---|---|" and len(check) == 2
     holes = hole_shares(footprint, presses, lone._holes(lone.PlateGeometry()))
     assert episode.anywhere == first_reaching(holes.mean(axis=1))  # one bead: the mean share
-    assert episode.bound == pytest.approx(340 / 3.30 * 0.5, rel=0.01)
+    assert episode.bound == pytest.approx(340 / 3.21 * 0.5, rel=0.01)
     assert (episode.felt is None) == (episode.first_felt[0] is None)
 
 
@@ -824,7 +826,7 @@ def test_pooled_sets_are_named_as_heldout_ran_them_and_keep_their_plates_apart(
     again = pooled.named_set("fifth:footprint96", "reference")
     assert again.out.name == "heldout-fifth-reference-footprint96"
     assert pooled.named_set("sixth", "paper") == pooled.SETS["sixth"]
-    for wrong in ("ninth", "fifth:nope"):
+    for wrong in ("tenth", "fifth:nope"):
         with pytest.raises(SystemExit, match="--sets: unknown"):
             pooled.named_set(wrong, "paper")
     held = pooled.SETS["sixth"]._replace(out=tmp_path / "run")
@@ -837,3 +839,26 @@ def test_pooled_sets_are_named_as_heldout_ran_them_and_keep_their_plates_apart(
     assert [s.configuration for s in renamed] == ["sixth/single-0"] and one.configuration == (
         "single-0"
     )
+
+
+def test_refit_replay_replays_a_recorded_episode_with_and_without_the_carried_curvature(
+    monkeypatch, tmp_path
+):
+    from palpate.explore.method.gp import GPParams
+
+    replay = _load("refit_replay", monkeypatch)
+    rng = np.random.default_rng(4)
+    X = rng.uniform(0, 90, (24, 2))
+    y = (np.hypot(X[:, 0] - 45, X[:, 1] - 45) < 25).astype(float)
+    gp, steps = GPParams().build(), []
+    for n in range(1, 25):  # the episode as recorded: one point a press, the paper's refit
+        gp.add(X[n - 1 : n], y[n - 1 : n])
+        steps.append(json.dumps({"n_train": n, "theta": list(gp.theta)}))
+    (tmp_path / "steps.jsonl").write_text("\n".join(steps) + "\n")
+    np.savez(tmp_path / "training.npz", X=X, y=y)
+    new, old = replay.replay(tmp_path, True), replay.replay(tmp_path, False)
+    assert max(old["recorded"]) == 0.0  # without the curvature: the recorded refits, exactly
+    assert len(new["evaluations"]) == 24 and min(new["evaluations"]) >= 1
+    assert sum(new["evaluations"]) < sum(old["evaluations"])
+    lower = (np.array(old["lml"]) - new["lml"]) / np.maximum(1, np.abs(old["lml"]))
+    assert lower.max() < 1e-9  # the carried search never ends at a worse optimum

@@ -108,8 +108,12 @@ class Footprint:
         )
 
     def probability(self, d_mm: float | np.ndarray) -> float | np.ndarray:
-        """P(felt) of a bead ``d_mm`` off the press axis (linear between measured offsets)."""
-        value = np.interp(np.abs(d_mm), self.offsets_mm, self.p_felt)
+        """P(felt) of a bead ``d_mm`` off the press axis (linear between measured offsets).
+
+        0 beyond the last measured offset: a press is not taken to look where nobody measured
+        it (the curve's last value, a few felt in thousands, would otherwise reach every hole).
+        """
+        value = np.interp(np.abs(d_mm), self.offsets_mm, self.p_felt, right=0.0)
         return float(value) if np.ndim(value) == 0 else value
 
     def clear_radius_mm(self, miss: float = 0.05, conservative: bool = False) -> float:

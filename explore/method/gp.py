@@ -52,6 +52,8 @@ class GPParams:
             refit; in between theta stays and only the Newton mode moves). 1: every refit.
         grid_precision: ``"double"`` (the paper's) or ``"single"``: the float width of the
             grid variance's triangular product (`LaplaceGPC.latent_grid`).
+        carry_curvature: Start a refit's theta search from the last search's curvature
+            (`LaplaceGPC`); False (the paper's): L-BFGS-B from the identity at every refit.
     """
 
     theta: tuple[float, float] = DEFAULT_THETA
@@ -63,6 +65,7 @@ class GPParams:
     amplitude_prior: tuple[float, float] | None = None
     refit_every: int = 1
     grid_precision: str = "double"
+    carry_curvature: bool = False
 
     def build(self) -> LaplaceGPC:
         """Return a new, unfitted classifier with these settings."""
@@ -75,6 +78,7 @@ class GPParams:
             hyperpriors=(self.length_prior, self.amplitude_prior),
             refit_every=self.refit_every,
             grid_precision=self.grid_precision,
+            carry_curvature=self.carry_curvature,
         )
 
 
@@ -141,6 +145,12 @@ class LaplaceGPC:
             variance product. Single halves its time and moves the variance by about 1e-5
             relative (the env's defaults for learning, whose observations are float32 anyway);
             everything else, the mean included, stays double.
+        carry_curvature: A refit after `add` searches theta by BFGS steps from the inverse
+            Hessian the last search ended with (`quasi_newton`; L-BFGS-B when that declines),
+            instead of L-BFGS-B from the identity. About a third fewer evaluations, but local:
+            L-BFGS-B's first step, a unit probe along the gradient, now and then lands in a
+            higher basin of a bimodal marginal likelihood, which the carried search does not
+            leave (benchmarks/refit_replay.py). False keeps the paper's refit.
     """
 
     def __init__(
@@ -157,12 +167,14 @@ class LaplaceGPC:
         hyperpriors: tuple[tuple[float, float] | None, tuple[float, float] | None] = (None, None),
         refit_every: int = 1,
         grid_precision: str = "double",
+        carry_curvature: bool = False,
     ) -> None:
         if grid_precision not in _GRID_FLOATS:
             raise ConfigurationError(
                 f"grid_precision must be double or single, got {grid_precision!r}"
             )
         self.grid_precision = grid_precision
+        self.carry_curvature = bool(carry_curvature)
         if isinstance(refit_every, bool) or not isinstance(refit_every, int) or refit_every < 1:
             raise ConfigurationError(f"refit_every must be a positive integer, got {refit_every!r}")
         self.refit_every = refit_every
@@ -192,8 +204,8 @@ class LaplaceGPC:
         # theta and reuses its Jacobian for chord steps (on the same points or, at the same
         # theta, on the first of them).
         self._solves: list[_Solve] = []
-        # The theta search's inverse Hessian in log theta at the last fit: the next refit's
-        # search starts from it (`quasi_newton`), None before the first.
+        # With carry_curvature, the theta search's inverse Hessian in log theta at the last
+        # fit: the next refit's search starts from it (`quasi_newton`), None before the first.
         self._inverse_hessian: np.ndarray | None = None
 
     # ------------------------------------------------------------------ state
@@ -309,7 +321,7 @@ class LaplaceGPC:
                 return 1e25, np.zeros(2)
             return -value, -grad
 
-        if self._inverse_hessian is not None:
+        if self.carry_curvature and self._inverse_hessian is not None:
             found = quasi_newton.minimize(
                 objective, start, self._inverse_hessian, lo, hi, _GTOL, max_evaluations=10
             )
@@ -328,8 +340,8 @@ class LaplaceGPC:
             log.warning("hyperparameter fit failed (%s); keeping theta", result.message)
             self._inverse_hessian = None
             return self._theta
-        # L-BFGS-B's curvature pairs, as a matrix, start the next refit's search.
-        self._inverse_hessian = np.asarray(result.hess_inv.todense())
+        if self.carry_curvature:  # L-BFGS-B's curvature pairs start the next refit's search
+            self._inverse_hessian = np.asarray(result.hess_inv.todense())
         return (float(np.exp(result.x[0])), float(np.exp(result.x[1])))
 
     def _log_hyperprior(self, log_theta: np.ndarray) -> tuple[float, np.ndarray]:

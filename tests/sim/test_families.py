@@ -5,24 +5,24 @@ from scipy import ndimage
 from palpate.explore import ConfigurationError
 from palpate.sim.families import (
     EIGHTH_HELDOUT_SEED,
-    NINTH_HELDOUT_SEED,
     FAMILIES,
     FIFTH_HELDOUT_SEED,
     FIRST_FAMILIES,
     FOURTH_HELDOUT_SEED,
     HELDOUT_SEED,
     NEW_HELDOUT_SEED,
+    NINTH_HELDOUT_SEED,
     SEVENTH_HELDOUT_SEED,
     SIXTH_HELDOUT_SEED,
     THIRD_HELDOUT_SEED,
     eighth_heldout_set,
-    ninth_heldout_set,
     family_set,
     fifth_heldout_set,
     fourth_heldout_set,
     generate_family,
     lone_heavy_set,
     new_heldout_set,
+    ninth_heldout_set,
     seventh_heldout_set,
     sixth_heldout_set,
     third_heldout_set,
@@ -186,7 +186,7 @@ def test_the_eighth_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
 def test_the_ninth_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
     seen = (HELDOUT_SEED, NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, FOURTH_HELDOUT_SEED)
     seen += (FIFTH_HELDOUT_SEED, SIXTH_HELDOUT_SEED, SEVENTH_HELDOUT_SEED, EIGHTH_HELDOUT_SEED)
-    assert NINTH_HELDOUT_SEED not in seen + (1, 2, 7, 1729)
+    assert NINTH_HELDOUT_SEED not in (*seen, 1, 2, 7, 1729)
     ninth, eighth = ninth_heldout_set(), eighth_heldout_set()
     assert list(ninth) == list(eighth)  # the same families and counts, in the same order
     assert all(ninth[name] != eighth[name] for name in eighth if not name.startswith("empty"))

@@ -45,11 +45,14 @@ def test_the_estimate_bins_offsets_and_counts_the_felt_presses():
     assert sum(fp.presses) == d.size and fp.press_depth_mm == 12.0
 
 
-def test_probability_interpolates_linearly_and_holds_the_ends():
+def test_probability_interpolates_linearly_and_is_zero_past_the_last_offset():
     fp = Footprint((0.0, 2.0, 4.0, 8.0), (1.0, 1.0, 0.6, 0.0), 12.0)
     assert fp.probability(3.0) == pytest.approx(0.8)
     assert fp.probability(6.0) == pytest.approx(0.3)
     assert fp.probability(20.0) == 0.0 and fp.probability(-3.0) == pytest.approx(0.8)
+    # a curve still above 0 at its last offset: nothing beyond it (not its last value)
+    tail = Footprint((0.0, 4.0, 8.0), (1.0, 0.5, 0.01), 12.0)
+    assert tail.probability(8.0) == pytest.approx(0.01) and tail.probability(8.01) == 0.0
     np.testing.assert_allclose(fp.probability(np.array([0.0, 1.0, 5.0])), [1.0, 1.0, 0.45])
     # the curve crosses 0.95 between 2 (1.0) and 4 mm (0.6): 2 + 0.05 / 0.4 * 2
     assert fp.clear_radius_mm(0.05) == pytest.approx(2.25)

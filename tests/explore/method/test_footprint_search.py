@@ -168,13 +168,14 @@ def test_cover_first_presses_every_tile_before_a_second_look():
 
 # search-footprint's first 24 presses on `lone_heavy_set(7, 1, 4)["clusters-0"]`, rig seed 0,
 # policy seed 0, recorded when the footprint was measured around nine holes (6,912 presses an
-# offset) and near-equal gains became ties (`search._best_first`); the rig's curve and the
-# method's copy, `DEFAULT_FOOTPRINT`, give the same presses.
+# offset), near-equal gains became ties (`search._best_first`) and the curve stopped at its last
+# offset (`Footprint.probability`); the rig's curve and the method's copy, `DEFAULT_FOOTPRINT`,
+# give the same presses.
 PAPER_PRESSES = [
-    (167.0, 28.2), (184.0, 28.2), (31.0, 28.2), (286.0, 79.2), (99.0, 79.2), (260.5, 11.2),
-    (99.0, 11.2), (141.5, 79.2), (209.5, 79.2), (213.75, 83.45), (116.0, 45.2), (116.0, 11.2),
-    (116.0, 19.7), (184.0, 32.45), (158.5, 79.2), (201.0, 28.2), (175.5, 45.2), (184.0, 11.2),
-    (14.0, 79.2), (243.5, 11.2), (167.0, 11.2), (154.25, 19.7), (145.75, 19.7), (150.0, 6.95),
+    (167.0, 28.2), (184.0, 28.2), (14.0, 62.2), (286.0, 79.2), (99.0, 79.2), (90.5, 11.2),
+    (260.5, 11.2), (141.5, 79.2), (209.5, 79.2), (213.75, 83.45), (107.5, 11.2), (111.75, 6.95),
+    (99.0, 53.7), (184.0, 32.45), (158.5, 79.2), (175.5, 45.2), (184.0, 11.2), (201.0, 19.7),
+    (14.0, 11.2), (243.5, 11.2), (167.0, 11.2), (154.25, 19.7), (145.75, 19.7), (150.0, 6.95),
 ]  # fmt: skip
 
 

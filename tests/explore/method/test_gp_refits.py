@@ -1,5 +1,5 @@
 """The refit's guard: on training sets recorded from real episodes, the fitted theta (from a
-cold start, and after `add` from the carried curvature) is the one the previous refit (L-BFGS-B;
+cold start, and with `carry_curvature` after `add`) is the one the previous refit (L-BFGS-B;
 Newton without chord steps; R&W Algorithm 5.1 with R = W^1/2 B^-1 W^1/2 formed and the product
 K R) finds, to the optimizer's own tolerance, or nearer the optimum where the previous one stopped
 short of that tolerance, and its marginal likelihood no lower.
@@ -113,7 +113,7 @@ def test_the_refit_finds_the_previous_optimum_on_recorded_episodes(X, y, start):
 def test_a_refit_from_the_carried_curvature_finds_the_previous_optimum(X, y, start):
     """After `add` the search starts from the last fit's curvature (`quasi_newton`), not from
     L-BFGS-B's identity: it must land where L-BFGS-B from the same theta lands, or nearer."""
-    gp = LaplaceGPC(start).fit(X[:-1], y[:-1])
+    gp = LaplaceGPC(start, carry_curvature=True).fit(X[:-1], y[:-1])
     before = gp.theta
     assert gp._inverse_hessian is not None
     gp.add(X[-1:], y[-1:])
