@@ -36,34 +36,15 @@ log = logging.getLogger(__name__)
 # calibration at its 12 mm press (benchmarks/footprint.py --around, nine holes x eight directions
 # x 96 seeds: 6,912 presses an offset, 0-10 mm in 0.5 mm steps). The method may not import the
 # testbed; a test keeps this equal to `palpate.sim.params.measured_footprint(12.0)`.
+# fmt: off
 DEFAULT_FOOTPRINT = Footprint.from_counts(
     [0.5 * k for k in range(21)],
-    (
-        6912,
-        6912,
-        6912,
-        6911,
-        6911,
-        6909,
-        6910,
-        6901,
-        6885,
-        6820,
-        6681,
-        6376,
-        5579,
-        4396,
-        2904,
-        1524,
-        587,
-        186,
-        59,
-        15,
-        5,
-    ),
+    (6912, 6912, 6912, 6911, 6911, 6909, 6910, 6901, 6885, 6820, 6681, 6376, 5579, 4396, 2904,
+     1524, 587, 186, 59, 15, 5),
     [6912] * 21,
     12.0,
 )
+# fmt: on
 
 
 def search_gain(

@@ -251,6 +251,11 @@ def test_bad_prediction_points_and_settings():
 def test_gp_params_build():
     gp = GPParams(theta=(10.0, 2.0), optimize=False).build()
     assert gp.theta == (10.0, 2.0) and not gp.optimize
+    assert not GPParams().build().carry_curvature  # the paper's refit: L-BFGS-B every time
+    X, y = _data(seed=2, n=30)
+    carried = GPParams(carry_curvature=True).build().fit(X[:29], y[:29])
+    assert carried.carry_curvature and carried._inverse_hessian is not None
+    assert GPParams().build().fit(X, y)._inverse_hessian is None  # nothing kept without it
 
 
 # An episode's training set at which an undamped warm-started Newton ran off to |f| ~ 2700
