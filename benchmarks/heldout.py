@@ -98,7 +98,8 @@ class HeldoutSet(NamedTuple):
     """One held-out set: its seed, its plates, and where its run and results go.
 
     Attributes:
-        name: ``new`` (the fresh set, run once), ``third``, ``fourth``, ``fifth`` or ``dev``.
+        name: ``new`` (the fresh set, run once), a numbered one (``third`` to ``ninth``) or
+            ``dev``.
         seed: The set's seed in `palpate.sim.families`.
         draw: ``(per_family, lone_per_family) -> plates`` (the fresh set has no lone count).
         label: How the generated text names it.
