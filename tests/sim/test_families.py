@@ -165,28 +165,21 @@ def test_the_sixth_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
     assert all(sixth[name] != fifth[name] for name in fifth if not name.startswith("empty"))
 
 
-def test_the_seventh_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
+# The sets drawn in the fifth set's make-up after it, in the order they were drawn.
+LATER_SETS = [
+    (SIXTH_HELDOUT_SEED, sixth_heldout_set),
+    (SEVENTH_HELDOUT_SEED, seventh_heldout_set),
+    (EIGHTH_HELDOUT_SEED, eighth_heldout_set),
+    (NINTH_HELDOUT_SEED, ninth_heldout_set),
+]
+
+
+@pytest.mark.parametrize("k", range(1, len(LATER_SETS)), ids=["seventh", "eighth", "ninth"])
+def test_each_later_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up(k):
     seen = (HELDOUT_SEED, NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, FOURTH_HELDOUT_SEED)
-    seen += (FIFTH_HELDOUT_SEED, SIXTH_HELDOUT_SEED, 1, 2, 7, 1729)
-    assert SEVENTH_HELDOUT_SEED not in seen
-    seventh, sixth = seventh_heldout_set(), sixth_heldout_set()
-    assert list(seventh) == list(sixth)  # the same families and counts, in the same order
-    assert all(seventh[name] != sixth[name] for name in sixth if not name.startswith("empty"))
-
-
-def test_the_eighth_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
-    seen = (HELDOUT_SEED, NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, FOURTH_HELDOUT_SEED)
-    seen += (FIFTH_HELDOUT_SEED, SIXTH_HELDOUT_SEED, SEVENTH_HELDOUT_SEED, 1, 2, 7, 1729)
-    assert EIGHTH_HELDOUT_SEED not in seen
-    eighth, seventh = eighth_heldout_set(), seventh_heldout_set()
-    assert list(eighth) == list(seventh)  # the same families and counts, in the same order
-    assert all(eighth[name] != seventh[name] for name in seventh if not name.startswith("empty"))
-
-
-def test_the_ninth_held_out_set_is_a_new_seed_in_the_fifth_sets_make_up():
-    seen = (HELDOUT_SEED, NEW_HELDOUT_SEED, THIRD_HELDOUT_SEED, FOURTH_HELDOUT_SEED)
-    seen += (FIFTH_HELDOUT_SEED, SIXTH_HELDOUT_SEED, SEVENTH_HELDOUT_SEED, EIGHTH_HELDOUT_SEED)
-    assert NINTH_HELDOUT_SEED not in (*seen, 1, 2, 7, 1729)
-    ninth, eighth = ninth_heldout_set(), eighth_heldout_set()
-    assert list(ninth) == list(eighth)  # the same families and counts, in the same order
-    assert all(ninth[name] != eighth[name] for name in eighth if not name.startswith("empty"))
+    seen += (FIFTH_HELDOUT_SEED, *(seed for seed, _ in LATER_SETS[:k]), 1, 2, 7, 1729)
+    seed, draw = LATER_SETS[k]
+    assert seed not in seen
+    new, before = draw(), LATER_SETS[k - 1][1]()
+    assert list(new) == list(before)  # the same families and counts, in the same order
+    assert all(new[name] != before[name] for name in before if not name.startswith("empty"))
